@@ -1,0 +1,68 @@
+//! The library side of the `gtm` command: each subcommand is a function that returns what it
+//! prints, so tests can drive it without a process.
+
+pub mod modes;
+
+use std::fmt;
+use std::path::Path;
+
+use crate::data::{AircraftData, DataError};
+use crate::modal::ModalError;
+use crate::model::ModelError;
+
+/// Why a command failed.
+#[derive(Debug)]
+pub enum CliError {
+    /// The data set was refused.
+    Data(DataError),
+    /// The model could not be built.
+    Model(ModelError),
+    /// A modal analysis failed.
+    Modal(ModalError),
+    /// Writing an output failed.
+    Output {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Data(e) => write!(f, "{e}"),
+            Self::Model(e) => write!(f, "{e}"),
+            Self::Modal(e) => write!(f, "{e}"),
+            Self::Output { path, reason } => write!(f, "{path}: {reason}"),
+        }
+    }
+}
+
+impl std::error::Error for CliError {}
+
+impl From<DataError> for CliError {
+    fn from(e: DataError) -> Self {
+        Self::Data(e)
+    }
+}
+
+impl From<ModelError> for CliError {
+    fn from(e: ModelError) -> Self {
+        Self::Model(e)
+    }
+}
+
+impl From<ModalError> for CliError {
+    fn from(e: ModalError) -> Self {
+        Self::Modal(e)
+    }
+}
+
+/// The data set from `path`, or the embedded notional GTM.
+pub fn load_data(path: Option<&Path>) -> Result<AircraftData, DataError> {
+    match path {
+        Some(p) => AircraftData::from_file(p),
+        None => crate::sample::gtm(),
+    }
+}

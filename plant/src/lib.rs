@@ -1,0 +1,19 @@
+//! The flexible Generic Transport Model of Tuzcu & Nguyen, "Modeling and Control of Generic
+//! Transport Model", AIAA 2010-2622, as specified by MODEL.md.
+//!
+//! Modules follow MODEL.md's sections: [`frames`] (§1), [`data`] (§2, §11), [`structure`]
+//! (§3–5: shape functions, kinematics, mass and stiffness), [`modal`] (§8–9). A [`Model`] is
+//! built once from a data set and never mutated.
+
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod data;
+pub mod frames;
+pub mod modal;
+pub mod model;
+pub mod plot;
+pub mod sample;
+pub mod structure;
+
+pub use model::{Model, ModelError, ModelOptions, Support};

@@ -1,0 +1,75 @@
+//! Canonical sample models, shared by tests, benchmarks and documentation (STYLE.md:
+//! AeroBeams.jl's SampleModels).
+
+use crate::data::{AircraftData, ComponentData, DataError, Section, GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE};
+
+/// The notional full-scale GTM shipped with the project (MODEL.md §11).
+pub fn gtm() -> Result<AircraftData, DataError> {
+    AircraftData::from_json_str(GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE)
+}
+
+/// Properties of a uniform beam (SI).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UniformBeam {
+    /// Length, m.
+    pub length: f64,
+    /// Mass per length, kg/m.
+    pub m: f64,
+    /// Torsional inertia per length, kg m.
+    pub ix: f64,
+    /// Rotary inertia per length about y (0 for the Euler–Bernoulli analytic case), kg m.
+    pub iy: f64,
+    /// Flexural rigidity, N m².
+    pub ei: f64,
+    /// Torsional rigidity, N m².
+    pub gj: f64,
+}
+
+impl Default for UniformBeam {
+    fn default() -> Self {
+        Self { length: 10.0, m: 100.0, ix: 5.0, iy: 0.0, ei: 1.0e7, gj: 1.0e6 }
+    }
+}
+
+impl UniformBeam {
+    /// Bending frequency j (1-based), rad/s: (βL)² √(EI/(m L⁴)).
+    pub fn bending_omega(&self, beta_l: f64) -> f64 {
+        beta_l * beta_l * (self.ei / (self.m * self.length.powi(4))).sqrt()
+    }
+
+    /// Torsion frequency j (1-based), rad/s: (2j−1)(π/2L) √(GJ/i_x).
+    pub fn torsion_omega(&self, j: usize) -> f64 {
+        (2 * j - 1) as f64 * std::f64::consts::FRAC_PI_2 / self.length * (self.gj / self.ix).sqrt()
+    }
+}
+
+/// A single uniform beam along the body x axis; build it with `Support::Clamped` for the
+/// cantilever checks of MODEL.md §12.
+pub fn uniform_beam(beam: &UniformBeam) -> AircraftData {
+    let row = |x: f64| Section {
+        x,
+        m: beam.m,
+        ix: beam.ix,
+        iy: beam.iy,
+        iz: beam.iy,
+        ei: beam.ei,
+        gj: beam.gj,
+        chord: None,
+    };
+    AircraftData {
+        name: "uniform clamped beam".into(),
+        units: Some("SI".into()),
+        flight_condition: None,
+        components: vec![ComponentData {
+            name: "beam".into(),
+            parent: None,
+            station: 0.0,
+            root: [0.0; 3],
+            euler_deg: [0.0; 3],
+            length: beam.length,
+            sections: vec![row(0.0), row(1.0)],
+            lumped: Vec::new(),
+            aero: None,
+        }],
+    }
+}

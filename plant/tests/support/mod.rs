@@ -1,0 +1,1 @@
+pub mod hermite_fe;
