@@ -5,28 +5,14 @@
 //! the baseline) and to solve the vacuum modes. Run: `cargo bench -p plant --bench structure`.
 
 use std::hint::black_box;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+mod support;
+use support::median_time;
 
 use nalgebra::{DMatrix, DVector};
 use plant::modal::vacuum_modes;
 use plant::{sample, Model, ModelOptions};
-
-/// Median wall time of `f` over enough repetitions to fill about `budget`.
-fn median_time(budget: Duration, mut f: impl FnMut()) -> Duration {
-    let start = Instant::now();
-    f();
-    let once = start.elapsed().max(Duration::from_nanos(50));
-    let repeats = (budget.as_secs_f64() / once.as_secs_f64()).clamp(3.0, 20_000.0) as usize;
-    let mut samples: Vec<Duration> = (0..repeats)
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed()
-        })
-        .collect();
-    samples.sort();
-    samples[samples.len() / 2]
-}
 
 fn micros(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6

@@ -28,6 +28,15 @@ pub fn direction_cosines(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
     )
 }
 
+/// Euler-angle rates Θ̇ = E(φ, θ)⁻¹ ω for the 3-2-1 angles of Eq. (3) (singular at θ = ±90°).
+pub fn euler_rates(phi: f64, theta: f64, omega: &Vector3<f64>) -> Vector3<f64> {
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let (p, q, r) = (omega.x, omega.y, omega.z);
+    let lateral = q * sf + r * cf;
+    Vector3::new(p + lateral * st / ct, q * cf - r * sf, lateral / ct)
+}
+
 /// The cross-product matrix [a]×, so that [a]× b = a × b.
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
@@ -55,6 +64,19 @@ mod tests {
         let e_x = c.row(0).transpose();
         assert!(e_x.x < 0.0 && e_x.y > 0.0 && e_x.z < 0.0);
         assert!((e_x.z + 5.16f64.to_radians().sin()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn euler_rates_invert_the_rate_matrix() {
+        let (phi, theta): (f64, f64) = (0.4, -0.3);
+        let rates = Vector3::new(0.1, -0.2, 0.3);
+        // ω = E Θ̇ with E from Eq. (3): p = φ̇ − ψ̇ sθ, q = θ̇ cφ + ψ̇ sφ cθ, r = −θ̇ sφ + ψ̇ cφ cθ.
+        let omega = Vector3::new(
+            rates.x - rates.z * theta.sin(),
+            rates.y * phi.cos() + rates.z * phi.sin() * theta.cos(),
+            -rates.y * phi.sin() + rates.z * phi.cos() * theta.cos(),
+        );
+        assert!((euler_rates(phi, theta, &omega) - rates).norm() < 1e-15);
     }
 
     #[test]

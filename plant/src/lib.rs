@@ -7,13 +7,21 @@
 
 #![warn(missing_docs)]
 
+pub mod aero;
+pub mod atmosphere;
 pub mod cli;
 pub mod data;
+pub mod dynamics;
 pub mod frames;
+pub mod integrate;
+pub mod linalg;
+pub mod linear;
 pub mod modal;
 pub mod model;
+pub mod paper;
 pub mod plot;
 pub mod sample;
 pub mod structure;
+pub mod trim;
 
 pub use model::{Model, ModelError, ModelOptions, Support};

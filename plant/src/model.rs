@@ -5,7 +5,11 @@
 
 use std::fmt;
 
+use nalgebra::DMatrix;
+
+use crate::aero::{AeroGeometryError, StripSet};
 use crate::data::AircraftData;
+use crate::dynamics::{BeamSensor, Engine};
 use crate::modal::{vacuum_modes, ModalError};
 use crate::structure::quadrature::QuadratureOptions;
 use crate::structure::shape::MAX_SHAPE_FUNCTIONS;
@@ -30,8 +34,12 @@ pub struct ModelOptions {
     pub n_shape: usize,
     /// Free flight or clamped body axes.
     pub support: Support,
-    /// Quadrature of the section integrals.
+    /// Quadrature of the section integrals (mass, stiffness).
     pub quadrature: QuadratureOptions,
+    /// Quadrature of the aerodynamic strips.
+    pub aero_quadrature: QuadratureOptions,
+    /// Modal structural damping ratio ζ_s of every elastic vacuum mode (0, as in the paper).
+    pub structural_damping_ratio: f64,
 }
 
 impl Default for ModelOptions {
@@ -40,6 +48,8 @@ impl Default for ModelOptions {
             n_shape: DEFAULT_SHAPE_FUNCTIONS,
             support: Support::Free,
             quadrature: QuadratureOptions::default(),
+            aero_quadrature: QuadratureOptions::aerodynamic(),
+            structural_damping_ratio: 0.0,
         }
     }
 }
@@ -57,17 +67,25 @@ impl ModelOptions {
                 reason: format!("{} shape functions: must be 1 to {MAX_SHAPE_FUNCTIONS}", self.n_shape),
             });
         }
-        let q = &self.quadrature;
-        if !(1..=32).contains(&q.gauss_points) {
-            return Err(ModelError::Option {
-                field: "quadrature.gauss_points",
-                reason: format!("{}: must be 1 to 32", q.gauss_points),
-            });
+        for (name, q) in [("quadrature", &self.quadrature), ("aero_quadrature", &self.aero_quadrature)] {
+            if !(1..=32).contains(&q.gauss_points) {
+                return Err(ModelError::Option {
+                    field: name,
+                    reason: format!("{} Gauss points: must be 1 to 32", q.gauss_points),
+                });
+            }
+            if q.subintervals_per_length == Some(0) {
+                return Err(ModelError::Option {
+                    field: name,
+                    reason: "at least one sub-interval is needed".into(),
+                });
+            }
         }
-        if q.subintervals_per_length == Some(0) {
+        let zeta = self.structural_damping_ratio;
+        if !(zeta.is_finite() && (0.0..1.0).contains(&zeta)) {
             return Err(ModelError::Option {
-                field: "quadrature.subintervals_per_length",
-                reason: "must be at least 1".into(),
+                field: "structural_damping_ratio",
+                reason: format!("{zeta}: must be in [0, 1)"),
             });
         }
         Ok(())
@@ -86,8 +104,10 @@ pub enum ModelError {
     },
     /// The data set failed validation.
     Data(crate::data::DataError),
-    /// The modal analysis behind a reduced model failed.
+    /// The modal analysis behind a reduced model or the damping failed.
     Modal(ModalError),
+    /// A lifting beam's geometry does not allow strips.
+    Aero(AeroGeometryError),
 }
 
 impl fmt::Display for ModelError {
@@ -96,6 +116,7 @@ impl fmt::Display for ModelError {
             Self::Option { field, reason } => write!(f, "model option '{field}': {reason}"),
             Self::Data(e) => write!(f, "{e}"),
             Self::Modal(e) => write!(f, "{e}"),
+            Self::Aero(e) => write!(f, "component '{}': aero: {}", e.component, e.reason),
         }
     }
 }
@@ -111,6 +132,14 @@ pub struct Model {
     pub options: ModelOptions,
     /// Structure: geometry, mass and stiffness.
     pub structure: Structure,
+    /// Aerodynamic strips.
+    pub aero: StripSet,
+    /// Thrust points.
+    pub engines: Vec<Engine>,
+    /// Tip deflection and root bending moment maps, one per beam.
+    pub sensors: Vec<BeamSensor>,
+    /// Structural damping D (N_e × N_e) when ζ_s > 0.
+    pub damping: Option<DMatrix<f64>>,
 }
 
 impl Model {
@@ -119,7 +148,15 @@ impl Model {
         options.validate()?;
         data.validate("model data").map_err(ModelError::Data)?;
         let structure = Structure::build(&data, options.n_shape, &options.quadrature);
-        Ok(Self { data, options, structure })
+        let aero = StripSet::build(&data, &structure, &options.aero_quadrature, options.n_shape)
+            .map_err(ModelError::Aero)?;
+        let engines = Engine::all(&data, &structure);
+        let sensors = BeamSensor::all(&data, &structure);
+        let mut model = Self { data, options, structure, aero, engines, sensors, damping: None };
+        if options.structural_damping_ratio > 0.0 {
+            model.damping = Some(modal_damping(&model, options.structural_damping_ratio)?);
+        }
+        Ok(model)
     }
 
     /// The reduced model on the first `m` elastic vacuum modes (MODEL.md §9): the same
@@ -127,11 +164,20 @@ impl Model {
     pub fn reduced(&self, m: usize) -> Result<Self, ModelError> {
         let modes = vacuum_modes(self).map_err(ModelError::Modal)?;
         let basis = modes.reduced_basis(m).map_err(ModelError::Modal)?;
-        Ok(Self {
+        Ok(self.in_basis(&basis))
+    }
+
+    /// The same model in the elastic basis q_e = D ζ (one code path for full and reduced).
+    pub fn in_basis(&self, d: &DMatrix<f64>) -> Self {
+        Self {
             data: self.data.clone(),
             options: self.options,
-            structure: self.structure.in_basis(&basis),
-        })
+            structure: self.structure.in_basis(d),
+            aero: self.aero.in_basis(d),
+            engines: self.engines.iter().map(|e| e.in_basis(d)).collect(),
+            sensors: self.sensors.iter().map(|s| s.in_basis(d)).collect(),
+            damping: self.damping.as_ref().map(|c| d.transpose() * c * d),
+        }
     }
 
     /// Number of elastic coordinates N_e.
@@ -148,4 +194,20 @@ impl Model {
     pub fn is_reduced(&self) -> bool {
         self.structure.basis.is_some()
     }
+}
+
+/// D = Σ_k 2 ζ ω_k (M₀ φ_k)_e (M₀ φ_k)_eᵀ over the elastic vacuum modes: modal damping ζ of
+/// every mode, in the elastic rows (MODEL.md §5).
+fn modal_damping(model: &Model, zeta: f64) -> Result<DMatrix<f64>, ModelError> {
+    let modes = vacuum_modes(model).map_err(ModelError::Modal)?;
+    let n_e = model.n_e();
+    let m_phi = model.structure.mass.m0() * &modes.shapes;
+    let first = m_phi.nrows() - n_e;
+    let mut d = DMatrix::zeros(n_e, n_e);
+    for k in modes.rigid_modes..modes.omega_squared.len() {
+        let column = m_phi.view((first, k), (n_e, 1));
+        let omega = modes.omega_squared[k].max(0.0).sqrt();
+        d += column * column.transpose() * (2.0 * zeta * omega);
+    }
+    Ok(d)
 }

@@ -54,7 +54,7 @@ pub fn mode_shapes(
     let body = root.titled(&title, ("sans-serif", 22)).map_err(|e| err(e.to_string()))?;
     let panels = body.split_evenly((elastic.len(), 2));
     for (row, &k) in elastic.iter().enumerate() {
-        let lines = aircraft_lines(model, &modes.elastic_part(k));
+        let (lines, _) = aircraft_lines(model, &modes.elastic_part(k));
         let d = &described[k];
         let caption =
             format!("mode {} {:.3} Hz {}: {}", d.number, d.frequency_hz, d.symmetry.name(), d.summary(2));
@@ -65,8 +65,8 @@ pub fn mode_shapes(
 }
 
 /// Beam axes and, for lifting beams, leading and trailing edges, with their displacement for
-/// the elastic shape `phi` (model coordinates), scaled for display.
-fn aircraft_lines(model: &Model, phi: &DVector<f64>) -> Vec<Line> {
+/// the elastic shape `phi` (model coordinates), scaled for display; returns the scale factor.
+fn aircraft_lines(model: &Model, phi: &DVector<f64>) -> (Vec<Line>, f64) {
     let s = &model.structure;
     let mut lines = Vec::new();
     for (i, c) in model.data.components.iter().enumerate() {
@@ -89,11 +89,86 @@ fn aircraft_lines(model: &Model, phi: &DVector<f64>) -> Vec<Line> {
     }
     let size = lines.iter().flat_map(|l| &l.points).map(|p| p.norm()).fold(0.0, f64::max);
     let largest = lines.iter().flat_map(|l| &l.displacement).map(|d| d.norm()).fold(0.0, f64::max);
-    if largest > 0.0 {
-        let scale = DISPLAY_SCALE * size / largest;
-        lines.iter_mut().flat_map(|l| &mut l.displacement).for_each(|d| *d *= scale);
-    }
-    lines
+    let scale = if largest > 0.0 { DISPLAY_SCALE * size / largest } else { 1.0 };
+    lines.iter_mut().flat_map(|l| &mut l.displacement).for_each(|d| *d *= scale);
+    (lines, scale)
+}
+
+/// Draws the elastic deformation `q_e` (e.g. at trim) in front and side views; returns the
+/// exaggeration factor used.
+pub fn deformed_shape(model: &Model, q_e: &DVector<f64>, title: &str, path: &Path) -> Result<f64, CliError> {
+    register_embedded_font();
+    let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
+    let root = SVGBackend::new(path, (1200, 380)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let (lines, scale) = aircraft_lines(model, q_e);
+    let body = root
+        .titled(&format!("{title} (displacements x{scale:.0})"), ("sans-serif", 20))
+        .map_err(|e| err(e.to_string()))?;
+    let panels = body.split_evenly((1, 2));
+    draw_view(&panels[0], &lines, |p| (p.y, -p.z), "front view (y, -z)").map_err(err)?;
+    draw_view(&panels[1], &lines, |p| (p.x, -p.z), "side view (x, -z)").map_err(err)?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(scale)
+}
+
+/// Eigenvalues in the complex plane: this model's (blue circles) and a reference set (red
+/// crosses), on the whole map and zoomed on the rigid-body region |λ| < `zoom`.
+pub fn eigenvalue_map(
+    ours: &[(f64, f64)],
+    reference: &[(f64, f64)],
+    zoom: f64,
+    path: &Path,
+) -> Result<(), CliError> {
+    register_embedded_font();
+    let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
+    let root = SVGBackend::new(path, (1200, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let panels = root.split_evenly((1, 2));
+    let near: Vec<(f64, f64)> = ours.iter().copied().filter(|(re, im)| re.hypot(*im) < zoom).collect();
+    let near_ref: Vec<(f64, f64)> =
+        reference.iter().copied().filter(|(re, im)| re.hypot(*im) < zoom).collect();
+    scatter(&panels[0], ours, reference, "eigenvalues (blue: this model, red: paper Table 2)")
+        .map_err(err)?;
+    scatter(&panels[1], &near, &near_ref, &format!("rigid-body region |lambda| < {zoom} 1/s"))
+        .map_err(err)?;
+    root.present().map_err(|e| err(e.to_string()))
+}
+
+fn scatter(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    ours: &[(f64, f64)],
+    reference: &[(f64, f64)],
+    caption: &str,
+) -> Result<(), String> {
+    let all = ours.iter().chain(reference);
+    let (x0, x1) = bounds(all.clone().map(|p| p.0));
+    let (y0, y1) = bounds(all.map(|p| p.1));
+    let pad = |lo: f64, hi: f64| {
+        let d = (hi - lo).abs().max(1e-3) * 0.08;
+        (lo - d)..(hi + d)
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 15))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(pad(x0.min(0.0), x1.max(0.0)), pad(y0, y1))
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("Re [1/s]")
+        .y_desc("Im [1/s]")
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(ours.iter().map(|p| Circle::new(*p, 4, BLUE.stroke_width(1))))
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(reference.iter().map(|p| Cross::new(*p, 5, RED.stroke_width(1))))
+        .map_err(|e| e.to_string())?;
+    Ok(())
 }
 
 fn draw_view(

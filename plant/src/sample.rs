@@ -1,7 +1,9 @@
 //! Canonical sample models, shared by tests, benchmarks and documentation (STYLE.md:
 //! AeroBeams.jl's SampleModels).
 
-use crate::data::{AircraftData, ComponentData, DataError, Section, GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE};
+use crate::data::{
+    AeroData, AircraftData, ComponentData, DataError, Section, GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE,
+};
 
 /// The notional full-scale GTM shipped with the project (MODEL.md §11).
 pub fn gtm() -> Result<AircraftData, DataError> {
@@ -73,3 +75,52 @@ pub fn uniform_beam(beam: &UniformBeam) -> AircraftData {
         }],
     }
 }
+
+/// The Goland wing (Goland 1945, as used across aeroelasticity benchmarks): a uniform
+/// cantilever, L = 6.096 m, c = 1.8288 m, elastic axis at 33 % chord (aerodynamic centre
+/// 0.08 c ahead of it), m = 35.71 kg/m, I_α = 8.64 kg m, EI = 9.77e6 N m², GJ = 0.987e6 N m²,
+/// c_lα = 2π, laid along body y without sweep. Build it with `Support::Clamped`.
+pub fn goland() -> AircraftData {
+    let row = |x: f64| Section {
+        x,
+        m: 35.71,
+        ix: 8.64,
+        iy: 0.0,
+        iz: 0.0,
+        ei: 9.77e6,
+        gj: 0.987e6,
+        chord: Some(GOLAND_CHORD_M),
+    };
+    AircraftData {
+        name: "Goland wing".into(),
+        units: Some("SI".into()),
+        flight_condition: None,
+        components: vec![ComponentData {
+            name: "wing".into(),
+            parent: None,
+            station: 0.0,
+            root: [0.0; 3],
+            euler_deg: [0.0, 0.0, 90.0],
+            length: GOLAND_SPAN_M,
+            sections: vec![row(0.0), row(1.0)],
+            lumped: Vec::new(),
+            aero: Some(AeroData {
+                cl_alpha: 2.0 * std::f64::consts::PI,
+                cl0: 0.0,
+                cd0: 0.0,
+                cd_alpha: 0.0,
+                incidence: 0.0,
+                ac_ahead_of_ea: GOLAND_AC_AHEAD_OF_EA,
+                strips_from: 0.0,
+                surfaces: Vec::new(),
+            }),
+        }],
+    }
+}
+
+/// Goland wing semi-span, m.
+pub const GOLAND_SPAN_M: f64 = 6.096;
+/// Goland wing chord, m.
+pub const GOLAND_CHORD_M: f64 = 1.8288;
+/// Aerodynamic centre ahead of the elastic axis, fraction of the chord.
+pub const GOLAND_AC_AHEAD_OF_EA: f64 = 0.08;

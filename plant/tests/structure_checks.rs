@@ -2,6 +2,9 @@
 //! frequencies, rigid-body modes, mass properties against an independent sum, invariances,
 //! Galerkin convergence, the calibrated Fig. 3 frequencies, and the mass-matrix algebra.
 
+mod support;
+use support::pseudo_random;
+
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use plant::data::AircraftData;
 use plant::frames::direction_cosines;
@@ -266,14 +269,6 @@ fn reduced_model_reproduces_the_retained_modes() {
         }
     }
     assert!(full.reduced(0).is_err() && full.reduced(61).is_err());
-}
-
-fn pseudo_random(len: usize, seed: u64, scale: f64) -> DVector<f64> {
-    let mut state = seed;
-    DVector::from_fn(len, |_, _| {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        scale * (((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5)
-    })
 }
 
 #[test]

@@ -6,8 +6,12 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use plant::cli::flight::FlightArgs;
+use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use plant::cli::modes::{run_modes, ModesArgs};
+use plant::cli::report::run_report;
+use plant::cli::trim::run_trim;
 
 /// The flexible Generic Transport Model (Tuzcu & Nguyen, AIAA 2010-2622).
 #[derive(Parser, Debug)]
@@ -17,17 +21,52 @@ struct Cli {
     command: Command,
 }
 
+/// The data set and the model order.
+#[derive(Args, Debug, Clone)]
+struct ModelArgs {
+    /// Aircraft data file (JSON); the embedded notional GTM when absent.
+    #[arg(long, value_name = "FILE")]
+    data: Option<PathBuf>,
+    /// Shape functions per displacement, 1 to 12.
+    #[arg(long, default_value_t = plant::model::DEFAULT_SHAPE_FUNCTIONS as u8,
+          value_parser = clap::value_parser!(u8).range(1..=12))]
+    n: u8,
+}
+
+/// The flight condition and the model (full or reduced).
+#[derive(Args, Debug, Clone)]
+struct ConditionArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Use the reduced model on the first M elastic vacuum modes (M = 2 when given without a value).
+    #[arg(long, value_name = "M", num_args = 0..=1, default_missing_value = "2")]
+    reduced: Option<usize>,
+    /// Flight Mach number.
+    #[arg(long, default_value_t = 0.8)]
+    mach: f64,
+    /// Altitude, m (ISA).
+    #[arg(long = "altitude-m", default_value_t = 9144.0)]
+    altitude_m: f64,
+}
+
+impl ConditionArgs {
+    fn flight(&self) -> FlightArgs {
+        FlightArgs {
+            data: self.model.data.clone(),
+            n: usize::from(self.model.n),
+            reduced: self.reduced,
+            mach: self.mach,
+            altitude_m: self.altitude_m,
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Vacuum modes (MODEL.md §8): mass properties and a table of the first modes.
     Modes {
-        /// Aircraft data file (JSON); the embedded notional GTM when absent.
-        #[arg(long, value_name = "FILE")]
-        data: Option<PathBuf>,
-        /// Shape functions per displacement, 1 to 12.
-        #[arg(long, default_value_t = plant::model::DEFAULT_SHAPE_FUNCTIONS as u8,
-              value_parser = clap::value_parser!(u8).range(1..=12))]
-        n: u8,
+        #[command(flatten)]
+        model: ModelArgs,
         /// Output format.
         #[arg(long, value_enum, default_value_t = Format::Text)]
         format: Format,
@@ -37,6 +76,39 @@ enum Command {
         /// Draw the first elastic mode shapes into this SVG file.
         #[arg(long, value_name = "FILE.svg")]
         plot: Option<PathBuf>,
+    },
+    /// Trim in steady level flight (MODEL.md §10).
+    Trim {
+        #[command(flatten)]
+        condition: ConditionArgs,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+    },
+    /// Linear model about trim (Eq. 58) and its eigenvalues.
+    Linearize {
+        #[command(flatten)]
+        condition: ConditionArgs,
+        /// Hold the density at its trim value (then four eigenvalues are zero, as in the paper).
+        #[arg(long)]
+        constant_density: bool,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+        /// Write A, B and the state and input names as .npy and .csv into this directory.
+        #[arg(long, value_name = "DIR")]
+        export: Option<PathBuf>,
+        /// Relative central-difference step.
+        #[arg(long, default_value_t = DEFAULT_STEP)]
+        step: f64,
+    },
+    /// Markdown report with plots: this model's trim, eigenvalues and modes beside the paper's.
+    Report {
+        #[command(flatten)]
+        condition: ConditionArgs,
+        /// Output directory.
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
     },
 }
 
@@ -49,9 +121,19 @@ enum Format {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Modes { data, n, format, count, plot } => {
-            run_modes(&ModesArgs { data, n: usize::from(n), json: format == Format::Json, count, plot })
-        }
+        Command::Modes { model, format, count, plot } => run_modes(&ModesArgs {
+            data: model.data,
+            n: usize::from(model.n),
+            json: format == Format::Json,
+            count,
+            plot,
+        }),
+        Command::Trim { condition, format } => run_trim(&condition.flight(), format == Format::Json),
+        Command::Linearize { condition, constant_density, format, export, step } => run_linearize(
+            &condition.flight(),
+            &LinearizeArgs { constant_density, json: format == Format::Json, export, step },
+        ),
+        Command::Report { condition, out } => run_report(&condition.flight(), &out),
     };
     match result {
         Ok(text) => match std::io::stdout().lock().write_all(text.as_bytes()) {

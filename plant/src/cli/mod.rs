@@ -1,7 +1,12 @@
 //! The library side of the `gtm` command: each subcommand is a function that returns what it
 //! prints, so tests can drive it without a process.
 
+pub mod flight;
+pub mod linearize;
 pub mod modes;
+pub mod npy;
+pub mod report;
+pub mod trim;
 
 use std::fmt;
 use std::path::Path;
@@ -19,6 +24,19 @@ pub enum CliError {
     Model(ModelError),
     /// A modal analysis failed.
     Modal(ModalError),
+    /// The trim failed.
+    Trim(crate::trim::TrimError),
+    /// The equations of motion could not be evaluated.
+    Dynamics(crate::dynamics::DynamicsError),
+    /// An eigenvalue computation failed.
+    Eigen(crate::linear::EigenError),
+    /// A command-line value is out of range.
+    Argument {
+        /// The option.
+        name: &'static str,
+        /// Why.
+        reason: String,
+    },
     /// Writing an output failed.
     Output {
         /// The file.
@@ -34,6 +52,10 @@ impl fmt::Display for CliError {
             Self::Data(e) => write!(f, "{e}"),
             Self::Model(e) => write!(f, "{e}"),
             Self::Modal(e) => write!(f, "{e}"),
+            Self::Trim(e) => write!(f, "{e}"),
+            Self::Dynamics(e) => write!(f, "{e}"),
+            Self::Eigen(e) => write!(f, "{e}"),
+            Self::Argument { name, reason } => write!(f, "{name}: {reason}"),
             Self::Output { path, reason } => write!(f, "{path}: {reason}"),
         }
     }
@@ -56,6 +78,24 @@ impl From<ModelError> for CliError {
 impl From<ModalError> for CliError {
     fn from(e: ModalError) -> Self {
         Self::Modal(e)
+    }
+}
+
+impl From<crate::trim::TrimError> for CliError {
+    fn from(e: crate::trim::TrimError) -> Self {
+        Self::Trim(e)
+    }
+}
+
+impl From<crate::dynamics::DynamicsError> for CliError {
+    fn from(e: crate::dynamics::DynamicsError) -> Self {
+        Self::Dynamics(e)
+    }
+}
+
+impl From<crate::linear::EigenError> for CliError {
+    fn from(e: crate::linear::EigenError) -> Self {
+        Self::Eigen(e)
     }
 }
 

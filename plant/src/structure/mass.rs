@@ -257,6 +257,50 @@ impl MassMatrix {
         out.view_mut((3, 3), (3, 3)).copy_from(&omega_omega);
     }
 
+    /// Total mass, kg.
+    pub fn total_mass(&self) -> f64 {
+        self.total_mass
+    }
+
+    /// S₁ = Σ m P (3 × N_e).
+    pub fn s1(&self) -> &Matrix3xX<f64> {
+        &self.s1
+    }
+
+    /// Ṁ V for V = [v, ω, q̇_e] at q_e, into `out` (N): only the ω rows and columns of M vary,
+    /// so with ċ = S₁ q̇ and Ṡ = d/dt Σ m p pᵀ:
+    /// (ṀV)_v = −ċ × ω, (ṀV)_ω = ċ × v + (tr Ṡ I − Ṡ) ω, (ṀV)_e = −Σ_a ω_a W_a q̇.
+    pub fn rate_times_velocity(
+        &self,
+        q: &DVector<f64>,
+        v: &Vector3<f64>,
+        omega: &Vector3<f64>,
+        q_dot: &DVector<f64>,
+        out: &mut DVector<f64>,
+    ) {
+        let c_dot = &self.s1 * q_dot;
+        let mut s_dot = Matrix3::zeros();
+        for a in 0..3 {
+            for b in 0..3 {
+                s_dot[(a, b)] = self.l[a][b].dot(&q_dot.transpose())
+                    + self.l[b][a].dot(&q_dot.transpose())
+                    + bilinear_form(&self.h[a][b], q_dot, q)
+                    + bilinear_form(&self.h[a][b], q, q_dot);
+            }
+        }
+        let top = -c_dot.cross(omega);
+        let middle = c_dot.cross(v) + (Matrix3::identity() * s_dot.trace() - s_dot) * omega;
+        out.fixed_rows_mut::<3>(0).copy_from(&top);
+        out.fixed_rows_mut::<3>(3).copy_from(&middle);
+        let mut elastic = out.rows_mut(6, q.len());
+        elastic.fill(0.0);
+        for a in 0..3 {
+            if omega[a] != 0.0 {
+                elastic.gemv(-omega[a], &self.w[a], q_dot, 1.0);
+            }
+        }
+    }
+
     /// Σ m p at q_e: c₀ + S₁ q_e.
     pub fn first_moment(&self, q: &DVector<f64>) -> Vector3<f64> {
         self.first_moment0 + &self.s1 * q
@@ -342,5 +386,10 @@ impl MassMatrix {
 
 /// qᵀ H q without a temporary vector.
 fn quadratic_form(h: &DMatrix<f64>, q: &DVector<f64>) -> f64 {
-    h.column_iter().zip(q.iter()).map(|(column, qk)| qk * column.dot(q)).sum()
+    bilinear_form(h, q, q)
+}
+
+/// xᵀ H y without a temporary vector.
+fn bilinear_form(h: &DMatrix<f64>, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
+    h.column_iter().zip(y.iter()).map(|(column, yk)| yk * column.dot(x)).sum()
 }

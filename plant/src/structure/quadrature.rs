@@ -65,6 +65,11 @@ impl Default for QuadratureOptions {
 }
 
 impl QuadratureOptions {
+    /// The default rule of the aerodynamic strips: 3 Gauss points per sub-interval.
+    pub fn aerodynamic() -> Self {
+        Self { gauss_points: 3, subintervals_per_length: None }
+    }
+
     /// The sub-interval count per length actually used for `n` shape functions.
     pub fn subintervals_for(&self, n: usize) -> usize {
         self.subintervals_per_length.unwrap_or(3 * n + 4)

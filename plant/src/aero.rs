@@ -1,0 +1,347 @@
+//! Quasi-steady strip aerodynamics (MODEL.md §6, Eqs. 27–33 in frame-free form).
+//!
+//! Each lifting beam is cut into streamwise strips from `strips_from`·L to L. A strip has a
+//! normal n = ±(e_x × eᵢₓ)/|e_x × eᵢₓ| (n·eᵢ_z > 0), chord direction ĉ = e_x, area
+//! dA = c |eᵢₓ × e_x| dx, and its reference point at the quarter chord, `ac_ahead_of_ea`·c
+//! ahead of the elastic axis along e_x. With U = |v| and q̄ = ½ ρ U²:
+//!
+//!   α₀ = (v_P·n)/U,  α = α₀ + θ_s·(n × ĉ) + incidence,
+//!   ℓ = q̄ (c_l0 + c_lα α + Σ c_lδ δ),  d = q̄ (c_d0 + c_dα α),
+//!   f = dA [ ℓ (−n + α₀ ĉ) − d (ĉ + α₀ n) ],
+//!
+//! entering the generalized forces as J_Pᵀ f (Eqs. 19–26). The twist term θ_s·(n × ĉ)
+//! carries the cos Λ factor and the bending-slope term that the paper's Eq. (29) leaves out.
+//!
+//! The strips' Jacobians are stacked by row, so one evaluation is a handful of
+//! matrix–vector products over all strips: P_a q (a = x, y, z), (Σ n_a P_a) q̇,
+//! (Σ (n × ĉ)_a G_a) q and the transposed products for Q_e.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+use crate::data::{AircraftData, ControlInput};
+use crate::structure::quadrature::{beam_rule, QuadratureOptions};
+use crate::structure::Structure;
+
+/// The strips of all lifting beams, with everything that does not change in flight.
+#[derive(Clone, Debug)]
+pub struct StripSet {
+    /// Index of the beam each strip belongs to.
+    pub beam: Vec<usize>,
+    /// Undeformed reference point (quarter chord), body axes, m.
+    pub p0: Vec<Vector3<f64>>,
+    /// Strip normal n (unit), body axes.
+    pub normal: Vec<Vector3<f64>>,
+    /// Strip area dA, m².
+    pub area: Vec<f64>,
+    /// Section coefficients (c_l0, c_lα, c_d0, c_dα) and incidence (rad).
+    pub coefficients: Vec<StripCoefficients>,
+    /// Row a of every strip's P (strips × N_e).
+    pub p_rows: [DMatrix<f64>; 3],
+    /// Σ_a n_a P_a: the normal displacement per elastic coordinate (strips × N_e).
+    pub normal_rows: DMatrix<f64>,
+    /// Σ_a (n × ĉ)_a G_a: the twist that changes α per elastic coordinate (strips × N_e).
+    pub twist_rows: DMatrix<f64>,
+}
+
+/// Aerodynamic coefficients of one strip.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StripCoefficients {
+    /// Lift coefficient at α = 0.
+    pub cl0: f64,
+    /// Lift-curve slope, 1/rad.
+    pub cl_alpha: f64,
+    /// Drag coefficient at α = 0.
+    pub cd0: f64,
+    /// Drag slope, 1/rad.
+    pub cd_alpha: f64,
+    /// Incidence, rad.
+    pub incidence: f64,
+    /// c_lδ for aileron, elevator and rudder (zero where no surface acts).
+    pub cl_delta: [f64; 3],
+}
+
+/// The body x axis: the chord direction ĉ of every strip.
+const CHORD_DIRECTION: Vector3<f64> = Vector3::new(1.0, 0.0, 0.0);
+
+/// One strip before stacking: where it is and what it carries.
+struct StripSpec {
+    beam: usize,
+    /// Station along the beam, m.
+    x: f64,
+    /// Reference point offset from the axis, body axes, m.
+    offset: Vector3<f64>,
+    normal: Vector3<f64>,
+    area: f64,
+    coefficients: StripCoefficients,
+}
+
+/// Index of a control input in the control vector's surface part (aileron, elevator, rudder).
+pub fn surface_index(input: ControlInput) -> usize {
+    match input {
+        ControlInput::Aileron => 0,
+        ControlInput::Elevator => 1,
+        ControlInput::Rudder => 2,
+    }
+}
+
+/// Why the strips of a beam cannot be built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AeroGeometryError {
+    /// The component.
+    pub component: String,
+    /// Why.
+    pub reason: String,
+}
+
+impl StripSet {
+    /// Cuts every lifting beam into strips at the quadrature points of `quadrature` between the
+    /// breaks (strip start, section stations, control-surface edges, tip).
+    pub fn build(
+        data: &AircraftData,
+        structure: &Structure,
+        quadrature: &QuadratureOptions,
+        n_shape: usize,
+    ) -> Result<Self, AeroGeometryError> {
+        let mut strips = Vec::new();
+        for (i, c) in data.components.iter().enumerate() {
+            let Some(aero) = &c.aero else { continue };
+            let beam = &structure.skeleton.beams[i];
+            let span = beam.e_x().cross(&CHORD_DIRECTION);
+            if span.norm() < 1e-6 {
+                return Err(AeroGeometryError {
+                    component: c.name.clone(),
+                    reason: "a lifting beam cannot run along the body x axis (no span)".into(),
+                });
+            }
+            let mut normal = CHORD_DIRECTION.cross(&beam.e_x()) / span.norm();
+            if normal.dot(&beam.e_z()) < 0.0 {
+                normal = -normal;
+            }
+            let mut breaks: Vec<f64> = std::iter::once(aero.strips_from)
+                .chain(c.sections.iter().map(|s| s.x))
+                .chain(aero.surfaces.iter().flat_map(|s| [s.from, s.to]))
+                .filter(|x| *x >= aero.strips_from)
+                .collect();
+            breaks.sort_by(f64::total_cmp);
+            breaks.dedup();
+            let rule =
+                beam_rule(&breaks, c.length, quadrature.subintervals_for(n_shape), quadrature.gauss_points);
+            for (&x, &w) in rule.x.iter().zip(&rule.w) {
+                let xi = x / c.length;
+                let chord = c.section_at(xi).chord.unwrap_or(0.0);
+                let offset = CHORD_DIRECTION * (aero.ac_ahead_of_ea * chord);
+                let mut cl_delta = [0.0; 3];
+                for s in aero.surfaces.iter().filter(|s| (s.from..=s.to).contains(&xi)) {
+                    cl_delta[surface_index(s.input)] += s.cl_delta;
+                }
+                let coefficients = StripCoefficients {
+                    cl0: aero.cl0,
+                    cl_alpha: aero.cl_alpha,
+                    cd0: aero.cd0,
+                    cd_alpha: aero.cd_alpha,
+                    incidence: aero.incidence,
+                    cl_delta,
+                };
+                strips.push(StripSpec {
+                    beam: i,
+                    x,
+                    offset,
+                    normal,
+                    area: chord * span.norm() * w,
+                    coefficients,
+                });
+            }
+        }
+        Ok(Self::stack(structure, strips))
+    }
+
+    fn stack(structure: &Structure, strips: Vec<StripSpec>) -> Self {
+        let (count, n_e) = (strips.len(), structure.n_e());
+        let mut set = StripSet {
+            beam: Vec::with_capacity(count),
+            p0: Vec::with_capacity(count),
+            normal: Vec::with_capacity(count),
+            area: Vec::with_capacity(count),
+            coefficients: Vec::with_capacity(count),
+            p_rows: std::array::from_fn(|_| DMatrix::zeros(count, n_e)),
+            normal_rows: DMatrix::zeros(count, n_e),
+            twist_rows: DMatrix::zeros(count, n_e),
+        };
+        for (k, StripSpec { beam, x, offset, normal, area, coefficients }) in strips.into_iter().enumerate() {
+            let point = structure.point(beam, x, &offset);
+            let twist_direction = normal.cross(&CHORD_DIRECTION);
+            for a in 0..3 {
+                set.p_rows[a].row_mut(k).copy_from(&point.p.row(a));
+            }
+            set.normal_rows.row_mut(k).copy_from(&(normal.transpose() * &point.p));
+            set.twist_rows.row_mut(k).copy_from(&(twist_direction.transpose() * &point.g));
+            set.beam.push(beam);
+            set.p0.push(point.p0);
+            set.normal.push(normal);
+            set.area.push(area);
+            set.coefficients.push(coefficients);
+        }
+        set
+    }
+
+    /// The same strips in the basis q_e = D ζ.
+    pub fn in_basis(&self, d: &DMatrix<f64>) -> Self {
+        StripSet {
+            beam: self.beam.clone(),
+            p0: self.p0.clone(),
+            normal: self.normal.clone(),
+            area: self.area.clone(),
+            coefficients: self.coefficients.clone(),
+            p_rows: std::array::from_fn(|a| &self.p_rows[a] * d),
+            normal_rows: &self.normal_rows * d,
+            twist_rows: &self.twist_rows * d,
+        }
+    }
+
+    /// Number of strips.
+    pub fn len(&self) -> usize {
+        self.area.len()
+    }
+
+    /// Whether there are no strips.
+    pub fn is_empty(&self) -> bool {
+        self.area.is_empty()
+    }
+}
+
+/// Working vectors of one aerodynamic evaluation (sized once per model).
+#[derive(Clone, Debug)]
+pub struct AeroScratch {
+    displacement: [DVector<f64>; 3],
+    normal_rate: DVector<f64>,
+    twist: DVector<f64>,
+    normal_force: DVector<f64>,
+    chord_force: DVector<f64>,
+}
+
+impl AeroScratch {
+    /// Buffers for `strips`.
+    pub fn new(strips: &StripSet) -> Self {
+        let s = strips.len();
+        AeroScratch {
+            displacement: std::array::from_fn(|_| DVector::zeros(s)),
+            normal_rate: DVector::zeros(s),
+            twist: DVector::zeros(s),
+            normal_force: DVector::zeros(s),
+            chord_force: DVector::zeros(s),
+        }
+    }
+}
+
+/// The air the aircraft flies through at this instant.
+pub struct Flow<'a> {
+    /// Density, kg/m³.
+    pub density_kg_m3: f64,
+    /// Wind in body axes at each strip's reference point, m/s (`None`: still air).
+    pub wind_body: Option<&'a [Vector3<f64>]>,
+    /// Airspeed U = |v − wind at the body origin|, m/s.
+    pub airspeed_m_s: f64,
+}
+
+/// Loads in generalized coordinates: Q = [F, M_o, Q_e].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GeneralizedForce {
+    /// Force F, body axes, N.
+    pub force: Vector3<f64>,
+    /// Moment about the body origin M_o, body axes, N m.
+    pub moment: Vector3<f64>,
+    /// Elastic generalized forces Q_e.
+    pub elastic: DVector<f64>,
+}
+
+impl GeneralizedForce {
+    /// All zero for `n_e` elastic coordinates.
+    pub fn zeros(n_e: usize) -> Self {
+        Self { force: Vector3::zeros(), moment: Vector3::zeros(), elastic: DVector::zeros(n_e) }
+    }
+
+    /// Resets to zero without reallocating.
+    pub fn clear(&mut self) {
+        self.force.fill(0.0);
+        self.moment.fill(0.0);
+        self.elastic.fill(0.0);
+    }
+}
+
+/// Kinematic state the strips need: elastic coordinates and body velocities.
+pub struct StripMotion<'a> {
+    /// q_e.
+    pub q: &'a DVector<f64>,
+    /// q̇_e.
+    pub q_dot: &'a DVector<f64>,
+    /// Body-origin velocity v, body axes.
+    pub v: &'a Vector3<f64>,
+    /// Angular velocity ω, body axes.
+    pub omega: &'a Vector3<f64>,
+}
+
+/// Deformed strip reference points p = p₀ + P q_e, into `out` (one per strip).
+pub fn strip_positions(
+    strips: &StripSet,
+    q: &DVector<f64>,
+    scratch: &mut AeroScratch,
+    out: &mut [Vector3<f64>],
+) {
+    for a in 0..3 {
+        scratch.displacement[a].gemv(1.0, &strips.p_rows[a], q, 0.0);
+    }
+    for (k, p) in out.iter_mut().enumerate() {
+        *p = strips.p0[k]
+            + Vector3::new(
+                scratch.displacement[0][k],
+                scratch.displacement[1][k],
+                scratch.displacement[2][k],
+            );
+    }
+}
+
+/// Adds the strip loads for surface deflections `delta` = [δa, δe, δr] (rad) to `out`.
+pub fn add_strip_loads(
+    strips: &StripSet,
+    motion: &StripMotion,
+    flow: &Flow,
+    delta: &[f64; 3],
+    scratch: &mut AeroScratch,
+    out: &mut GeneralizedForce,
+) {
+    if strips.is_empty() || flow.airspeed_m_s <= 0.0 {
+        return;
+    }
+    for a in 0..3 {
+        scratch.displacement[a].gemv(1.0, &strips.p_rows[a], motion.q, 0.0);
+    }
+    scratch.normal_rate.gemv(1.0, &strips.normal_rows, motion.q_dot, 0.0);
+    scratch.twist.gemv(1.0, &strips.twist_rows, motion.q, 0.0);
+    let u = flow.airspeed_m_s;
+    let dynamic_pressure = 0.5 * flow.density_kg_m3 * u * u;
+    for k in 0..strips.len() {
+        let d = &scratch.displacement;
+        let p = strips.p0[k] + Vector3::new(d[0][k], d[1][k], d[2][k]);
+        let n = &strips.normal[k];
+        let mut v_p = motion.v + motion.omega.cross(&p);
+        if let Some(wind) = flow.wind_body {
+            v_p -= wind[k];
+        }
+        let alpha0 = (v_p.dot(n) + scratch.normal_rate[k]) / u;
+        let c = &strips.coefficients[k];
+        let alpha = alpha0 + scratch.twist[k] + c.incidence;
+        let control: f64 = c.cl_delta.iter().zip(delta).map(|(cl, d)| cl * d).sum();
+        let lift = dynamic_pressure * (c.cl0 + c.cl_alpha * alpha + control);
+        let drag = dynamic_pressure * (c.cd0 + c.cd_alpha * alpha);
+        let along_normal = strips.area[k] * (-lift - drag * alpha0);
+        let along_chord = strips.area[k] * (lift * alpha0 - drag);
+        let f = n * along_normal + CHORD_DIRECTION * along_chord;
+        out.force += f;
+        out.moment += p.cross(&f);
+        scratch.normal_force[k] = along_normal;
+        scratch.chord_force[k] = along_chord;
+    }
+    // Q_e += Σ Pᵀ f = (Σ n_a P_a)ᵀ f_n + P_xᵀ f_c.
+    out.elastic.gemv_tr(1.0, &strips.normal_rows, &scratch.normal_force, 1.0);
+    out.elastic.gemv_tr(1.0, &strips.p_rows[0], &scratch.chord_force, 1.0);
+}

@@ -1,0 +1,66 @@
+//! Small dense kernels the hot paths need without allocating.
+
+use nalgebra::{DMatrix, DVector};
+
+/// Factors the symmetric positive definite `a` in place (lower triangle becomes L, a = L Lᵀ).
+/// Returns `false` when `a` is not positive definite.
+pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {
+    let n = a.nrows();
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= a[(j, k)] * a[(j, k)];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[(j, j)] = d;
+        for i in j + 1..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= a[(i, k)] * a[(j, k)];
+            }
+            a[(i, j)] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves L Lᵀ x = b in place, with L from [`cholesky_in_place`].
+pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    let n = l.nrows();
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[(i, k)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= l[(k, i)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_a_positive_definite_system() {
+        let b = DMatrix::from_fn(5, 5, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0);
+        let a = &b * b.transpose() + DMatrix::identity(5, 5);
+        let x = DVector::from_fn(5, |i, _| i as f64 - 1.5);
+        let mut rhs = &a * &x;
+        let mut l = a.clone();
+        assert!(cholesky_in_place(&mut l));
+        cholesky_solve_in_place(&l, &mut rhs);
+        assert!((rhs - x).amax() < 1e-12);
+        let mut indefinite = -a;
+        assert!(!cholesky_in_place(&mut indefinite));
+    }
+}
