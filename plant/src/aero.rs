@@ -41,6 +41,55 @@ pub struct StripSet {
     pub normal_rows: DMatrix<f64>,
     /// Σ_a (n × ĉ)_a G_a: the twist that changes α per elastic coordinate (strips × N_e).
     pub twist_rows: DMatrix<f64>,
+    /// The same rows, compacted per beam to the columns that are not zero: a strip moves only
+    /// with its own beam's and its ancestors' coordinates in the Galerkin basis, so the
+    /// evaluation multiplies about a third of the columns (all of them in a modal basis).
+    groups: Vec<StripGroup>,
+}
+
+/// Consecutive strips of one beam with their nonzero columns.
+#[derive(Clone, Debug)]
+struct StripGroup {
+    /// First strip and count.
+    start: usize,
+    len: usize,
+    /// Elastic coordinates that move these strips.
+    columns: Vec<usize>,
+    p_rows: [DMatrix<f64>; 3],
+    normal_rows: DMatrix<f64>,
+    twist_rows: DMatrix<f64>,
+}
+
+impl StripGroup {
+    /// Groups the strips by beam and keeps only the columns that are not identically zero.
+    fn all(
+        beams: &[usize],
+        p_rows: &[DMatrix<f64>; 3],
+        normal_rows: &DMatrix<f64>,
+        twist_rows: &DMatrix<f64>,
+    ) -> Vec<Self> {
+        let mut groups = Vec::new();
+        let mut start = 0;
+        while start < beams.len() {
+            let len = beams[start..].iter().take_while(|b| **b == beams[start]).count();
+            let used = |m: &DMatrix<f64>, c: usize| m.view((start, c), (len, 1)).iter().any(|v| *v != 0.0);
+            let columns: Vec<usize> = (0..normal_rows.ncols())
+                .filter(|&c| p_rows.iter().chain([normal_rows, twist_rows]).any(|m| used(m, c)))
+                .collect();
+            let compact =
+                |m: &DMatrix<f64>| DMatrix::from_fn(len, columns.len(), |i, j| m[(start + i, columns[j])]);
+            groups.push(StripGroup {
+                start,
+                len,
+                p_rows: std::array::from_fn(|a| compact(&p_rows[a])),
+                normal_rows: compact(normal_rows),
+                twist_rows: compact(twist_rows),
+                columns,
+            });
+            start += len;
+        }
+        groups
+    }
 }
 
 /// Aerodynamic coefficients of one strip.
@@ -166,6 +215,7 @@ impl StripSet {
             p_rows: std::array::from_fn(|_| DMatrix::zeros(count, n_e)),
             normal_rows: DMatrix::zeros(count, n_e),
             twist_rows: DMatrix::zeros(count, n_e),
+            groups: Vec::new(),
         };
         for (k, StripSpec { beam, x, offset, normal, area, coefficients }) in strips.into_iter().enumerate() {
             let point = structure.point(beam, x, &offset);
@@ -181,20 +231,25 @@ impl StripSet {
             set.area.push(area);
             set.coefficients.push(coefficients);
         }
+        set.groups = StripGroup::all(&set.beam, &set.p_rows, &set.normal_rows, &set.twist_rows);
         set
     }
 
     /// The same strips in the basis q_e = D ζ.
     pub fn in_basis(&self, d: &DMatrix<f64>) -> Self {
+        let p_rows = std::array::from_fn(|a| &self.p_rows[a] * d);
+        let normal_rows = &self.normal_rows * d;
+        let twist_rows = &self.twist_rows * d;
         StripSet {
             beam: self.beam.clone(),
             p0: self.p0.clone(),
             normal: self.normal.clone(),
             area: self.area.clone(),
             coefficients: self.coefficients.clone(),
-            p_rows: std::array::from_fn(|a| &self.p_rows[a] * d),
-            normal_rows: &self.normal_rows * d,
-            twist_rows: &self.twist_rows * d,
+            groups: StripGroup::all(&self.beam, &p_rows, &normal_rows, &twist_rows),
+            p_rows,
+            normal_rows,
+            twist_rows,
         }
     }
 
@@ -217,6 +272,8 @@ pub struct AeroScratch {
     twist: DVector<f64>,
     normal_force: DVector<f64>,
     chord_force: DVector<f64>,
+    /// Per group: q_e and q̇_e gathered to its columns, and its share of Q_e.
+    gathered: Vec<[DVector<f64>; 3]>,
 }
 
 impl AeroScratch {
@@ -229,6 +286,11 @@ impl AeroScratch {
             twist: DVector::zeros(s),
             normal_force: DVector::zeros(s),
             chord_force: DVector::zeros(s),
+            gathered: strips
+                .groups
+                .iter()
+                .map(|g| std::array::from_fn(|_| DVector::zeros(g.columns.len())))
+                .collect(),
         }
     }
 }
@@ -312,11 +374,7 @@ pub fn add_strip_loads(
     if strips.is_empty() || flow.airspeed_m_s <= 0.0 {
         return;
     }
-    for a in 0..3 {
-        scratch.displacement[a].gemv(1.0, &strips.p_rows[a], motion.q, 0.0);
-    }
-    scratch.normal_rate.gemv(1.0, &strips.normal_rows, motion.q_dot, 0.0);
-    scratch.twist.gemv(1.0, &strips.twist_rows, motion.q, 0.0);
+    displace(strips, motion.q, Some(motion.q_dot), scratch);
     let u = flow.airspeed_m_s;
     let dynamic_pressure = 0.5 * flow.density_kg_m3 * u * u;
     for k in 0..strips.len() {
@@ -341,7 +399,33 @@ pub fn add_strip_loads(
         scratch.normal_force[k] = along_normal;
         scratch.chord_force[k] = along_chord;
     }
-    // Q_e += Σ Pᵀ f = (Σ n_a P_a)ᵀ f_n + P_xᵀ f_c.
-    out.elastic.gemv_tr(1.0, &strips.normal_rows, &scratch.normal_force, 1.0);
-    out.elastic.gemv_tr(1.0, &strips.p_rows[0], &scratch.chord_force, 1.0);
+    // Q_e += Σ Pᵀ f = (Σ n_a P_a)ᵀ f_n + P_xᵀ f_c, group by group.
+    for (g, gathered) in strips.groups.iter().zip(&mut scratch.gathered) {
+        let share = &mut gathered[2];
+        share.gemv_tr(1.0, &g.normal_rows, &scratch.normal_force.rows(g.start, g.len), 0.0);
+        share.gemv_tr(1.0, &g.p_rows[0], &scratch.chord_force.rows(g.start, g.len), 1.0);
+        for (j, &c) in g.columns.iter().enumerate() {
+            out.elastic[c] += share[j];
+        }
+    }
+}
+
+/// P_a q_e of every strip (and, with q̇_e, the normal rate and the twist), group by group.
+fn displace(strips: &StripSet, q: &DVector<f64>, q_dot: Option<&DVector<f64>>, scratch: &mut AeroScratch) {
+    for (g, gathered) in strips.groups.iter().zip(&mut scratch.gathered) {
+        let [q_g, q_dot_g, _] = gathered;
+        for (j, &c) in g.columns.iter().enumerate() {
+            q_g[j] = q[c];
+        }
+        for a in 0..3 {
+            scratch.displacement[a].rows_mut(g.start, g.len).gemv(1.0, &g.p_rows[a], q_g, 0.0);
+        }
+        if let Some(q_dot) = q_dot {
+            for (j, &c) in g.columns.iter().enumerate() {
+                q_dot_g[j] = q_dot[c];
+            }
+            scratch.normal_rate.rows_mut(g.start, g.len).gemv(1.0, &g.normal_rows, q_dot_g, 0.0);
+            scratch.twist.rows_mut(g.start, g.len).gemv(1.0, &g.twist_rows, q_g, 0.0);
+        }
+    }
 }

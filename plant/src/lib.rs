@@ -21,6 +21,7 @@ pub mod model;
 pub mod paper;
 pub mod plot;
 pub mod sample;
+pub mod sim;
 pub mod structure;
 pub mod trim;
 

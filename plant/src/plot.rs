@@ -205,3 +205,99 @@ fn draw_view(
 fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
 }
+
+/// One panel of [`time_histories`]: a title and the log columns drawn in it.
+struct Panel {
+    title: &'static str,
+    columns: Vec<String>,
+}
+
+/// Time histories of a simulation log: attitude and air data, rates, altitude, controls,
+/// load factor, elastic deflections and loads, modal amplitudes.
+pub fn time_histories(log: &crate::sim::Log, path: &Path) -> Result<(), CliError> {
+    register_embedded_font();
+    let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
+    let with_prefix = |prefix: &str| -> Vec<String> {
+        log.columns.iter().filter(|c| c.starts_with(prefix)).cloned().collect()
+    };
+    let panels = [
+        Panel {
+            title: "attitude and air data [rad]",
+            columns: vec!["theta_rad".into(), "alpha_rad".into(), "phi_rad".into(), "beta_rad".into()],
+        },
+        Panel {
+            title: "body rates [rad/s]",
+            columns: vec!["p_rad_s".into(), "q_rad_s".into(), "r_rad_s".into()],
+        },
+        Panel { title: "altitude [m]", columns: vec!["altitude_m".into()] },
+        Panel {
+            title: "surfaces [rad]",
+            columns: vec!["aileron_rad".into(), "elevator_rad".into(), "rudder_rad".into()],
+        },
+        Panel { title: "load factor", columns: vec!["load_factor".into()] },
+        Panel { title: "tip deflections [m]", columns: with_prefix("tip_deflection_") },
+        Panel { title: "root bending moments [N m]", columns: with_prefix("root_bending_moment_") },
+        Panel { title: "modal amplitudes", columns: with_prefix("mode") },
+    ];
+    let root = SVGBackend::new(path, (1400, 1400)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let time = log.column("time_s").unwrap_or_default();
+    for (area, panel) in root.split_evenly((4, 2)).iter().zip(&panels) {
+        let series: Vec<(String, Vec<f64>)> =
+            panel.columns.iter().filter_map(|c| log.column(c).map(|v| (c.clone(), v))).collect();
+        line_panel(area, panel.title, &time, &series).map_err(err)?;
+    }
+    root.present().map_err(|e| err(e.to_string()))
+}
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn line_panel(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    title: &str,
+    time: &[f64],
+    series: &[(String, Vec<f64>)],
+) -> Result<(), String> {
+    let (t0, t1) = bounds(time.iter().copied());
+    let (lo, hi) = bounds(series.iter().flat_map(|(_, v)| v.iter().copied()));
+    let pad = ((hi - lo).abs() * 0.05).max(1e-9 * hi.abs().max(1.0));
+    let (lo, hi) = if lo.is_finite() { (lo - pad, hi + pad) } else { (-1.0, 1.0) };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 15))
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(70)
+        .build_cartesian_2d(t0..t1.max(t0 + 1e-9), lo..hi)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .label_style(("sans-serif", 11))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (k, (name, values)) in series.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                time.iter().copied().zip(values.iter().copied()),
+                color.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 10))
+        .draw()
+        .map_err(|e| e.to_string())
+}

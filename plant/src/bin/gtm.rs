@@ -11,6 +11,7 @@ use plant::cli::flight::FlightArgs;
 use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use plant::cli::modes::{run_modes, ModesArgs};
 use plant::cli::report::run_report;
+use plant::cli::sim::run_sim;
 use plant::cli::trim::run_trim;
 
 /// The flexible Generic Transport Model (Tuzcu & Nguyen, AIAA 2010-2622).
@@ -102,6 +103,15 @@ enum Command {
         #[arg(long, default_value_t = DEFAULT_STEP)]
         step: f64,
     },
+    /// Simulate a scenario in-process: log.csv, summary.json and plots in the output directory.
+    Sim {
+        /// Scenario file (TOML).
+        #[arg(long, value_name = "FILE.toml")]
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "sim-out")]
+        out: PathBuf,
+    },
     /// Markdown report with plots: this model's trim, eigenvalues and modes beside the paper's.
     Report {
         #[command(flatten)]
@@ -134,6 +144,7 @@ fn main() -> ExitCode {
             &LinearizeArgs { constant_density, json: format == Format::Json, export, step },
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
+        Command::Sim { scenario, out } => run_sim(&scenario, &out),
     };
     match result {
         Ok(text) => match std::io::stdout().lock().write_all(text.as_bytes()) {

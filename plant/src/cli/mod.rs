@@ -6,6 +6,7 @@ pub mod linearize;
 pub mod modes;
 pub mod npy;
 pub mod report;
+pub mod sim;
 pub mod trim;
 
 use std::fmt;
@@ -30,6 +31,8 @@ pub enum CliError {
     Dynamics(crate::dynamics::DynamicsError),
     /// An eigenvalue computation failed.
     Eigen(crate::linear::EigenError),
+    /// A simulation failed.
+    Sim(crate::sim::SimError),
     /// A command-line value is out of range.
     Argument {
         /// The option.
@@ -55,6 +58,7 @@ impl fmt::Display for CliError {
             Self::Trim(e) => write!(f, "{e}"),
             Self::Dynamics(e) => write!(f, "{e}"),
             Self::Eigen(e) => write!(f, "{e}"),
+            Self::Sim(e) => write!(f, "{e}"),
             Self::Argument { name, reason } => write!(f, "{name}: {reason}"),
             Self::Output { path, reason } => write!(f, "{path}: {reason}"),
         }

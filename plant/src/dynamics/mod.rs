@@ -298,6 +298,11 @@ impl Scratch {
         &self.loads
     }
 
+    /// M(q_e) of the last [`force_balance`] (factored in place by [`rhs`]).
+    pub fn mass_matrix(&self) -> &DMatrix<f64> {
+        &self.mass
+    }
+
     /// f − ṀV = M V̇ of the last evaluation (by [`force_balance`] or [`rhs`]): zero in steady
     /// flight (the trim equations).
     pub fn balance(&self) -> &DVector<f64> {

@@ -11,6 +11,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, RowDVector, Vector3};
 
+use super::sparse::SparseRows;
 use crate::frames::skew;
 
 /// Mass points: beam quadrature points and lumped masses, with their Jacobians stacked by row.
@@ -139,12 +140,12 @@ pub struct MassMatrix {
     second_moment0: Matrix3<f64>,
     /// Σ I_P.
     inertia_sum: Matrix3<f64>,
-    /// L_ab = Σ m p₀_a P_b.
-    l: [[RowDVector<f64>; 3]; 3],
-    /// H_ab = Σ m P_aᵀ P_b.
-    h: [[DMatrix<f64>; 3]; 3],
-    /// W_a = H_bc − H_cb, (a, b, c) cyclic.
-    w: [DMatrix<f64>; 3],
+    /// L_ab + L_ba for the pairs a ≤ b of [`PAIRS`], L_ab = Σ m p₀_a P_b.
+    l_sym: [RowDVector<f64>; 6],
+    /// G_ab = H_ab + H_ba for the pairs a ≤ b, H_ab = Σ m P_aᵀ P_b (symmetric N_e × N_e).
+    g_sym: [SparseRows; 6],
+    /// W_a = H_bc − H_cb, (a, b, c) cyclic (antisymmetric N_e × N_e).
+    w: [SparseRows; 3],
     /// The ω–q̇ block at q_e = 0 (3 × N_e).
     omega_e0: Matrix3xX<f64>,
 }
@@ -170,13 +171,18 @@ impl MassMatrix {
         let mp0: [DVector<f64>; 3] = std::array::from_fn(|a| {
             DVector::from_iterator(points.len(), points.p0.iter().zip(m.iter()).map(|(p, mk)| p[a] * mk))
         });
-        let l = std::array::from_fn(|a| std::array::from_fn(|b| mp0[a].transpose() * &points.p_rows[b]));
+        let l: [[RowDVector<f64>; 3]; 3] =
+            std::array::from_fn(|a| std::array::from_fn(|b| mp0[a].transpose() * &points.p_rows[b]));
         let h: [[DMatrix<f64>; 3]; 3] =
             std::array::from_fn(|a| std::array::from_fn(|b| points.p_rows[a].transpose() * &mp[b]));
         let w = std::array::from_fn(|a| {
             let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-            &h[b][c] - &h[c][b]
+            SparseRows::from_dense(&(&h[b][c] - &h[c][b]))
         });
+        let l_sym = PAIRS.map(|(a, b)| &l[a][b] + &l[b][a]);
+        let g_dense = PAIRS.map(|(a, b)| &h[a][b] + &h[b][a]);
+        let ee_translation = (&g_dense[0] + &g_dense[1] + &g_dense[2]) * 0.5;
+        let g_sym = g_dense.map(|g| SparseRows::from_dense(&g));
         let mut parts = MassMatrix {
             m0: DMatrix::zeros(6 + n_e, 6 + n_e),
             total_mass,
@@ -184,13 +190,13 @@ impl MassMatrix {
             s1,
             second_moment0,
             inertia_sum,
-            l,
-            h,
+            l_sym,
+            g_sym,
             w,
             omega_e0: Matrix3xX::zeros(n_e),
         };
-        parts.omega_e0 = parts.omega_e_constant(points);
-        parts.m0 = parts.assemble_m0(points);
+        parts.omega_e0 = omega_e_constant(points, &l);
+        parts.m0 = parts.assemble_m0(points, ee_translation);
         parts
     }
 
@@ -204,29 +210,14 @@ impl MassMatrix {
         &self.m0
     }
 
-    /// The constant ω–q̇ block: Σ m [p₀]× P + Σ I_P G.
-    fn omega_e_constant(&self, points: &PointSet) -> Matrix3xX<f64> {
-        let n_e = points.n_e();
-        let mut block = Matrix3xX::zeros(n_e);
-        for a in 0..3 {
-            let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-            let mut row = &self.l[b][c] - &self.l[c][b];
-            for bb in 0..3 {
-                let weights = DVector::from_iterator(points.len(), points.inertia.iter().map(|i| i[(a, bb)]));
-                row += weights.transpose() * &points.g_rows[bb];
-            }
-            block.set_row(a, &row);
-        }
-        block
-    }
-
-    fn assemble_m0(&self, points: &PointSet) -> DMatrix<f64> {
+    /// M(0); `ee_translation` = Σ_a H_aa, the translational part of the q̇–q̇ block.
+    fn assemble_m0(&self, points: &PointSet, ee_translation: DMatrix<f64>) -> DMatrix<f64> {
         let n_e = points.n_e();
         let mut m0 = DMatrix::zeros(6 + n_e, 6 + n_e);
         m0.view_mut((0, 0), (3, 3)).copy_from(&(Matrix3::identity() * self.total_mass));
         m0.view_mut((0, 6), (3, n_e)).copy_from(&self.s1);
         m0.view_mut((6, 0), (n_e, 3)).copy_from(&self.s1.transpose());
-        let mut ee = &self.h[0][0] + &self.h[1][1] + &self.h[2][2];
+        let mut ee = ee_translation;
         for a in 0..3 {
             for b in 0..3 {
                 let mut weighted = points.g_rows[b].clone();
@@ -280,23 +271,21 @@ impl MassMatrix {
     ) {
         let c_dot = &self.s1 * q_dot;
         let mut s_dot = Matrix3::zeros();
-        for a in 0..3 {
-            for b in 0..3 {
-                s_dot[(a, b)] = self.l[a][b].dot(&q_dot.transpose())
-                    + self.l[b][a].dot(&q_dot.transpose())
-                    + bilinear_form(&self.h[a][b], q_dot, q)
-                    + bilinear_form(&self.h[a][b], q, q_dot);
-            }
+        for (k, &(a, b)) in PAIRS.iter().enumerate() {
+            let value = self.l_sym[k].dot(&q_dot.transpose())
+                + self.g_sym[k].bilinear(q_dot.as_slice(), q.as_slice());
+            s_dot[(a, b)] = value;
+            s_dot[(b, a)] = value;
         }
         let top = -c_dot.cross(omega);
         let middle = c_dot.cross(v) + (Matrix3::identity() * s_dot.trace() - s_dot) * omega;
         out.fixed_rows_mut::<3>(0).copy_from(&top);
         out.fixed_rows_mut::<3>(3).copy_from(&middle);
-        let mut elastic = out.rows_mut(6, q.len());
+        let elastic = &mut out.as_mut_slice()[6..6 + q.len()];
         elastic.fill(0.0);
         for a in 0..3 {
             if omega[a] != 0.0 {
-                elastic.gemv(-omega[a], &self.w[a], q_dot, 1.0);
+                self.w[a].gemv_add(-omega[a], q_dot.as_slice(), elastic);
             }
         }
     }
@@ -306,13 +295,15 @@ impl MassMatrix {
         self.first_moment0 + &self.s1 * q
     }
 
-    /// Σ m p pᵀ at q_e: S₀ + L q + (L q)ᵀ + [qᵀ H_ab q].
+    /// Σ m p pᵀ at q_e: S₀ + L q + (L q)ᵀ + [qᵀ H_ab q], with qᵀ H_ab q = ½ qᵀ G_ab q.
     pub fn second_moment(&self, q: &DVector<f64>) -> Matrix3<f64> {
         let mut s = self.second_moment0;
-        for a in 0..3 {
-            for b in 0..3 {
-                s[(a, b)] += self.l[a][b].dot(&q.transpose()) + self.l[b][a].dot(&q.transpose());
-                s[(a, b)] += quadratic_form(&self.h[a][b], q);
+        for (k, &(a, b)) in PAIRS.iter().enumerate() {
+            let value =
+                self.l_sym[k].dot(&q.transpose()) + 0.5 * self.g_sym[k].bilinear(q.as_slice(), q.as_slice());
+            s[(a, b)] += value;
+            if a != b {
+                s[(b, a)] += value;
             }
         }
         s
@@ -324,12 +315,13 @@ impl MassMatrix {
     pub fn eval_into(&self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
         out.copy_from(&self.m0);
         self.write_rotation_blocks(out, self.first_moment(q), self.second_moment(q));
-        let n_e = q.len();
+        let (n, n_e) = (out.nrows(), q.len());
         for a in 0..3 {
+            // The q̇–ω column a gains −W_a q (contiguous in column-major storage); mirror it.
+            let column = &mut out.as_mut_slice()[(3 + a) * n + 6..(3 + a) * n + 6 + n_e];
+            self.w[a].gemv_add(-1.0, q.as_slice(), column);
             for k in 0..n_e {
-                let wq = self.w[a].row(k).dot(&q.transpose());
-                out[(3 + a, 6 + k)] -= wq;
-                out[(6 + k, 3 + a)] -= wq;
+                out[(3 + a, 6 + k)] = out[(6 + k, 3 + a)];
             }
         }
     }
@@ -354,16 +346,17 @@ impl MassMatrix {
     ) {
         out.gemv_tr(1.0, &self.s1, &v.cross(omega), 0.0);
         let big_omega = Matrix3::identity() * omega.norm_squared() - omega * omega.transpose();
-        for a in 0..3 {
-            for b in 0..3 {
-                let weight = big_omega[(a, b)];
-                if weight != 0.0 {
-                    out.axpy(weight, &self.l[b][a].transpose(), 1.0);
-                    out.gemv(weight, &self.h[a][b], q, 1.0);
-                }
+        // Ω is symmetric: Σ_ab Ω_ab X_ab = Σ_{a≤b} Ω_ab (X_ab + X_ba) / (2 if a = b).
+        for (k, &(a, b)) in PAIRS.iter().enumerate() {
+            let weight = big_omega[(a, b)] * if a == b { 0.5 } else { 1.0 };
+            if weight != 0.0 {
+                out.axpy(weight, &self.l_sym[k].transpose(), 1.0);
+                self.g_sym[k].gemv_add(weight, q.as_slice(), out.as_mut_slice());
             }
+        }
+        for a in 0..3 {
             if omega[a] != 0.0 {
-                out.gemv(omega[a], &self.w[a], q_dot, 1.0);
+                self.w[a].gemv_add(omega[a], q_dot.as_slice(), out.as_mut_slice());
             }
         }
     }
@@ -384,12 +377,21 @@ impl MassMatrix {
     }
 }
 
-/// qᵀ H q without a temporary vector.
-fn quadratic_form(h: &DMatrix<f64>, q: &DVector<f64>) -> f64 {
-    bilinear_form(h, q, q)
+/// The constant ω–q̇ block: Σ m [p₀]× P + Σ I_P G.
+fn omega_e_constant(points: &PointSet, l: &[[RowDVector<f64>; 3]; 3]) -> Matrix3xX<f64> {
+    let n_e = points.n_e();
+    let mut block = Matrix3xX::zeros(n_e);
+    for a in 0..3 {
+        let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+        let mut row = &l[b][c] - &l[c][b];
+        for bb in 0..3 {
+            let weights = DVector::from_iterator(points.len(), points.inertia.iter().map(|i| i[(a, bb)]));
+            row += weights.transpose() * &points.g_rows[bb];
+        }
+        block.set_row(a, &row);
+    }
+    block
 }
 
-/// xᵀ H y without a temporary vector.
-fn bilinear_form(h: &DMatrix<f64>, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
-    h.column_iter().zip(y.iter()).map(|(column, yk)| yk * column.dot(x)).sum()
-}
+/// The index pairs (a, b), a ≤ b, of the symmetric sums: diagonal first.
+const PAIRS: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];

@@ -4,6 +4,7 @@ pub mod kinematics;
 pub mod mass;
 pub mod quadrature;
 pub mod shape;
+pub mod sparse;
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 

@@ -1,0 +1,810 @@
+//! The production integrator: rigid body at the coupling rate, elastic modes on their own
+//! thread at r times that rate (SYSTEM.md "Threads in the plant", MODEL.md §13).
+//!
+//! # Scheme
+//!
+//! Write the equations of motion as M(q_e) V̇ = b(x, u) with b = f − ṀV (which holds −K q_e),
+//! and split M = M₀ + ΔM(q_e). In the free-free vacuum modes Φ (Φᵀ M₀ Φ = I, MODEL.md §8) the
+//! generalized velocity is V = Φ s, s = [s_r; η̇], with q_e = D η (D: the elastic rows of the
+//! elastic modes). Then, exactly,
+//!
+//!   ṡ_r = G_r,    η̈ + Ω² η = G_e,    G = Φᵀ (b − ΔM V̇) + [0; Ω² η],
+//!
+//! where G holds everything but the linear structural stiffness: aerodynamics, gravity, thrust,
+//! and the gyroscopic, centripetal and Coriolis terms. Each macro step H = 1/coupling rate:
+//!
+//! 1. the main thread evaluates b once at (t_k, x_k) through [`force_balance`] (ΔM V̇ uses
+//!    the modal accelerations of the previous step) and forms G_k;
+//! 2. it hands G_e,k, G_e,k−1 and the dynamic pressure to the elastic thread, which advances
+//!    (η, η̇) over r sub-steps h = H/r: each mode's oscillator η̈ + ω² η = F(t) is integrated
+//!    exactly for a forcing linear in time (no stability limit, no numerical dissipation:
+//!    ω·h may exceed 2.83, and the energy of an undamped mode is kept); the forcing is the
+//!    aeroelastic feedback of the elastic motion itself, q̄ J_η η + (q̄/U) J_η̇ η̇, re-evaluated
+//!    at every sub-step (the modal aerodynamic stiffness and damping J_η, J_η̇ per unit q̄ are
+//!    computed once at the start), plus the rest of G_e, extrapolated linearly from the last
+//!    two macro steps;
+//! 3. meanwhile the main thread advances s_r, R and Θ by second-order Adams–Bashforth over
+//!    the macro step (Euler on the first);
+//! 4. the two meet at the step boundary: one exchange per macro step, through a pair of
+//!    single-slot channels that pass preallocated buffers back and forth (no allocation in
+//!    the loop). The order of operations is fixed, so a run is deterministic: the same inputs
+//!    give bit-identical states.
+//!
+//! The scheme converges to the single-rate reference as H → 0 and r → ∞ (the coupling error
+//! is O(H²) in the held forcing and O(h) in the sub-step feedback).
+
+use std::fmt;
+use std::thread::JoinHandle;
+
+use crossbeam_channel::{bounded, Receiver, Sender};
+use nalgebra::{DMatrix, DVector, Vector3, Vector6};
+
+use crate::dynamics::{
+    force_balance, Controls, DynamicsError, Environment, RigidState, Scratch, StateLayout,
+};
+use crate::frames::euler_rates;
+use crate::modal::{vacuum_modes, ModalError};
+use crate::model::{Model, Support};
+
+/// Rates of the production integrator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultiRateOptions {
+    /// Coupling (rigid-body, macro-step) rate, Hz.
+    pub coupling_rate_hz: f64,
+    /// Elastic sub-steps per macro step, r.
+    pub elastic_substeps: usize,
+}
+
+impl Default for MultiRateOptions {
+    fn default() -> Self {
+        Self { coupling_rate_hz: 1000.0, elastic_substeps: 4 }
+    }
+}
+
+/// Why the production integrator cannot run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MultiRateError {
+    /// Only free-flying models are supported (use the reference integrators for clamped ones).
+    Support,
+    /// An option is out of range.
+    Option {
+        /// Field.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// The vacuum modes could not be computed.
+    Modal(ModalError),
+    /// The equations of motion could not be evaluated.
+    Dynamics(DynamicsError),
+    /// The elastic thread stopped.
+    ElasticThread,
+}
+
+impl fmt::Display for MultiRateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Support => write!(f, "the multi-rate integrator needs a free-flying model"),
+            Self::Option { field, reason } => write!(f, "integrator option '{field}': {reason}"),
+            Self::Modal(e) => write!(f, "{e}"),
+            Self::Dynamics(e) => write!(f, "{e}"),
+            Self::ElasticThread => write!(f, "the elastic-mode thread stopped unexpectedly"),
+        }
+    }
+}
+
+impl std::error::Error for MultiRateError {}
+
+impl From<DynamicsError> for MultiRateError {
+    fn from(e: DynamicsError) -> Self {
+        Self::Dynamics(e)
+    }
+}
+
+/// Rates of the rigid-body variables at one macro step.
+#[derive(Clone, Copy, Debug)]
+struct RigidRates {
+    momentum: Vector6<f64>,
+    position: Vector3<f64>,
+    euler: Vector3<f64>,
+}
+
+impl RigidRates {
+    /// c₀ self + c₁ a + c₂ b + c₃ d.
+    fn combine(&self, a: &Self, b: &Self, d: &Self, c: [f64; 4]) -> Self {
+        RigidRates {
+            momentum: self.momentum * c[0] + a.momentum * c[1] + b.momentum * c[2] + d.momentum * c[3],
+            position: self.position * c[0] + a.position * c[1] + b.position * c[2] + d.position * c[3],
+            euler: self.euler * c[0] + a.euler * c[1] + b.euler * c[2] + d.euler * c[3],
+        }
+    }
+}
+
+/// The free-free modal frame.
+struct ModalFrame {
+    /// Φ (N × N), M₀-orthonormal vacuum modes, rigid ones first.
+    phi: DMatrix<f64>,
+    /// Φᵀ M₀: s = Φᵀ M₀ V.
+    phi_t_m0: DMatrix<f64>,
+    /// D (N_e × N_e): q_e = D η.
+    d: DMatrix<f64>,
+    /// ω_k² of the elastic modes.
+    omega_squared: DVector<f64>,
+}
+
+impl ModalFrame {
+    fn new(model: &Model) -> Result<Self, MultiRateError> {
+        let modes = vacuum_modes(model).map_err(MultiRateError::Modal)?;
+        let n_e = model.n_e();
+        let phi = modes.shapes;
+        let phi_t_m0 = phi.transpose() * model.structure.mass.m0();
+        let d = phi.view((6, 6), (n_e, n_e)).into_owned();
+        let omega_squared = DVector::from_iterator(n_e, modes.omega_squared[6..].iter().map(|w| w.max(0.0)));
+        Ok(ModalFrame { phi, phi_t_m0, d, omega_squared })
+    }
+}
+
+/// What crosses between the threads once per macro step (preallocated, passed back and forth).
+struct ElasticJob {
+    /// G_e at t_k.
+    forcing: DVector<f64>,
+    /// Φ_eᵀ (∂b/∂u) Δu when the controls changed at this step (moves the history to them).
+    history_shift: DVector<f64>,
+    /// (η, η̇): at t_k on the way in, at t_{k+1} on the way back.
+    eta: DVector<f64>,
+    eta_dot: DVector<f64>,
+    /// q̄ and q̄/U of the step.
+    dynamic_pressure: f64,
+    pressure_over_speed: f64,
+    /// Only record the history (the forcing is that of the step before the first one).
+    prime: bool,
+    /// Out: ∫ of the rigid rows of the aeroelastic feedback over the step (trapezoids over
+    /// the sub-steps), the part of ṡ_r that moves with the elastic motion.
+    rigid_impulse: DVector<f64>,
+}
+
+/// The elastic thread's fixed data: exact sub-step propagators and the aeroelastic feedback.
+struct ElasticOscillators {
+    macro_step: f64,
+    substeps: usize,
+    /// Per mode: cos ωh, sin ωh / ω, ω sin ωh, (1 − cos ωh)/ω², (h − sin ωh/ω)/ω².
+    cos: DVector<f64>,
+    sin_over_omega: DVector<f64>,
+    omega_sin: DVector<f64>,
+    one_minus_cos_over_omega2: DVector<f64>,
+    ramp: DVector<f64>,
+    /// ∂G/∂η per unit q̄, ∂G/∂η̇ per unit q̄/U (N × N_e: rigid rows, then elastic rows).
+    stiffness_feedback: DMatrix<f64>,
+    damping_feedback: DMatrix<f64>,
+}
+
+impl ElasticOscillators {
+    fn new(
+        omega_squared: &DVector<f64>,
+        macro_step: f64,
+        substeps: usize,
+        stiffness_feedback: DMatrix<f64>,
+        damping_feedback: DMatrix<f64>,
+    ) -> Self {
+        let h = macro_step / substeps as f64;
+        let n = omega_squared.len();
+        let mut o = ElasticOscillators {
+            macro_step,
+            substeps,
+            cos: DVector::zeros(n),
+            sin_over_omega: DVector::zeros(n),
+            omega_sin: DVector::zeros(n),
+            one_minus_cos_over_omega2: DVector::zeros(n),
+            ramp: DVector::zeros(n),
+            stiffness_feedback,
+            damping_feedback,
+        };
+        for k in 0..n {
+            let w = omega_squared[k].sqrt();
+            let (s, c) = (w * h).sin_cos();
+            o.cos[k] = c;
+            o.sin_over_omega[k] = s / w;
+            o.omega_sin[k] = w * s;
+            o.one_minus_cos_over_omega2[k] = (1.0 - c) / (w * w);
+            o.ramp[k] = (h - s / w) / (w * w);
+        }
+        o
+    }
+
+    /// q̄ J_η η + (q̄/U) J_η̇ η̇ into `out` (N: rigid rows, then elastic rows).
+    fn feedback(&self, job: &ElasticJob, eta: &DVector<f64>, eta_dot: &DVector<f64>, out: &mut DVector<f64>) {
+        out.gemv(job.dynamic_pressure, &self.stiffness_feedback, eta, 0.0);
+        out.gemv(job.pressure_over_speed, &self.damping_feedback, eta_dot, 1.0);
+    }
+
+    /// Advances the job's (η, η̇) over one macro step in place.
+    ///
+    /// The forcing is split into its aeroelastic feedback on the elastic motion itself, which
+    /// is re-evaluated at every sub-step, and the rest, G̃ = G_e − feedback(η_k, η̇_k), which is
+    /// extrapolated linearly from the last two macro steps. The rigid rows of the feedback are
+    /// integrated over the sub-steps too and handed back as an impulse.
+    fn advance(&self, job: &mut ElasticJob, work: &mut ElasticWork) {
+        let h = self.macro_step / self.substeps as f64;
+        let n_e = job.eta.len();
+        self.feedback(job, &job.eta, &job.eta_dot, &mut work.feedback);
+        work.rest.copy_from(&job.forcing);
+        work.rest -= work.feedback.rows(6, n_e);
+        if job.prime {
+            work.previous_rest.copy_from(&work.rest);
+            work.has_history = true;
+            return;
+        }
+        if work.has_history {
+            work.previous_rest += &job.history_shift;
+            work.slope.copy_from(&work.rest);
+            work.slope -= &work.previous_rest;
+            work.slope /= self.macro_step;
+        } else {
+            work.slope.fill(0.0);
+        }
+        work.previous_rest.copy_from(&work.rest);
+        work.has_history = true;
+        job.rigid_impulse.fill(0.0);
+        for j in 0..self.substeps {
+            let tau = j as f64 * h;
+            // work.feedback holds the feedback at this sub-step's start.
+            job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
+            for k in 0..n_e {
+                let start = work.rest[k] + work.slope[k] * tau + work.feedback[6 + k];
+                let (eta, rate) = (job.eta[k], job.eta_dot[k]);
+                job.eta[k] = self.cos[k] * eta
+                    + self.sin_over_omega[k] * rate
+                    + self.one_minus_cos_over_omega2[k] * start
+                    + self.ramp[k] * work.slope[k];
+                job.eta_dot[k] = -self.omega_sin[k] * eta
+                    + self.cos[k] * rate
+                    + self.sin_over_omega[k] * start
+                    + self.one_minus_cos_over_omega2[k] * work.slope[k];
+            }
+            self.feedback(job, &job.eta, &job.eta_dot, &mut work.feedback);
+            job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
+        }
+    }
+}
+
+/// The elastic thread's working vectors.
+struct ElasticWork {
+    rest: DVector<f64>,
+    previous_rest: DVector<f64>,
+    has_history: bool,
+    slope: DVector<f64>,
+    feedback: DVector<f64>,
+}
+
+impl ElasticWork {
+    fn new(n: usize) -> Self {
+        ElasticWork {
+            rest: DVector::zeros(n),
+            previous_rest: DVector::zeros(n),
+            has_history: false,
+            slope: DVector::zeros(n),
+            feedback: DVector::zeros(6 + n),
+        }
+    }
+}
+
+/// Polls before blocking: a parked thread takes tens of microseconds to wake on this class of
+/// machine, longer than a macro step's work, so each side polls for a bounded time first —
+/// spinning briefly, then yielding, so that an oversubscribed machine still makes progress.
+const SPIN_POLLS: u32 = 200;
+const YIELD_POLLS: u32 = 2_000;
+
+fn receive_spinning<T>(rx: &Receiver<T>) -> Result<T, crossbeam_channel::RecvError> {
+    for poll in 0..SPIN_POLLS + YIELD_POLLS {
+        match rx.try_recv() {
+            Ok(value) => return Ok(value),
+            Err(crossbeam_channel::TryRecvError::Disconnected) => return Err(crossbeam_channel::RecvError),
+            Err(crossbeam_channel::TryRecvError::Empty) if poll < SPIN_POLLS => std::hint::spin_loop(),
+            Err(crossbeam_channel::TryRecvError::Empty) => std::thread::yield_now(),
+        }
+    }
+    rx.recv()
+}
+
+fn spawn_elastic_thread(
+    oscillators: ElasticOscillators,
+    jobs: Receiver<Box<ElasticJob>>,
+    results: Sender<Box<ElasticJob>>,
+) -> std::io::Result<JoinHandle<()>> {
+    std::thread::Builder::new().name("gtm-elastic".into()).spawn(move || {
+        let mut work = ElasticWork::new(oscillators.cos.len());
+        while let Ok(mut job) = receive_spinning(&jobs) {
+            oscillators.advance(&mut job, &mut work);
+            if results.send(job).is_err() {
+                break;
+            }
+        }
+    })
+}
+
+/// The production integrator with its elastic thread.
+pub struct MultiRate {
+    options: MultiRateOptions,
+    macro_step: f64,
+    frame: ModalFrame,
+    layout: StateLayout,
+    time: f64,
+    steps: u64,
+    position: Vector3<f64>,
+    euler: Vector3<f64>,
+    rigid_momentum: Vector6<f64>,
+    /// Rates of s_r, R and Θ at the last three macro steps, newest first (Adams–Bashforth).
+    rigid_history: [Option<RigidRates>; 3],
+    modal_acceleration: DVector<f64>,
+    velocity_rate: DVector<f64>,
+    x: DVector<f64>,
+    modal: DVector<f64>,
+    balance: DVector<f64>,
+    work: DVector<f64>,
+    scratch: Scratch,
+    job: Option<Box<ElasticJob>>,
+    jobs: Option<Sender<Box<ElasticJob>>>,
+    results: Receiver<Box<ElasticJob>>,
+    thread: Option<JoinHandle<()>>,
+    omega_max: f64,
+    /// Φᵀ ∂b/∂u at the start (N × 4): surface columns per unit q̄, thrust column as is.
+    control_effect: DMatrix<f64>,
+    /// The rigid rows of the aeroelastic feedback matrices (6 × N_e each).
+    rigid_feedback: (DMatrix<f64>, DMatrix<f64>),
+    previous_controls: Option<Controls>,
+    control_change: DVector<f64>,
+}
+
+impl MultiRate {
+    /// Sets up the integrator at state `x0`; the aeroelastic feedback matrices are computed
+    /// there with controls `u0` in `env`.
+    pub fn new(
+        model: &Model,
+        x0: &DVector<f64>,
+        u0: &Controls,
+        env: &Environment,
+        options: MultiRateOptions,
+    ) -> Result<Self, MultiRateError> {
+        check_options(model, &options)?;
+        let frame = ModalFrame::new(model)?;
+        let layout = StateLayout::of(model);
+        let macro_step = 1.0 / options.coupling_rate_hz;
+        let mut scratch = Scratch::new(model);
+        let (stiffness_feedback, damping_feedback) =
+            aeroelastic_feedback(model, &frame, x0, u0, env, &mut scratch)?;
+        let control_effect = control_effectiveness(model, &frame, x0, u0, env, &mut scratch)?;
+        let omega_max = frame.omega_squared.iter().cloned().fold(0.0, f64::max).sqrt();
+        let rigid_feedback =
+            (stiffness_feedback.rows(0, 6).into_owned(), damping_feedback.rows(0, 6).into_owned());
+        let oscillators = ElasticOscillators::new(
+            &frame.omega_squared,
+            macro_step,
+            options.elastic_substeps,
+            stiffness_feedback,
+            damping_feedback,
+        );
+        let (job_tx, job_rx) = bounded::<Box<ElasticJob>>(1);
+        let (result_tx, result_rx) = bounded::<Box<ElasticJob>>(1);
+        let thread = spawn_elastic_thread(oscillators, job_rx, result_tx)
+            .map_err(|_| MultiRateError::ElasticThread)?;
+        let n_e = layout.n_e;
+        let rigid = RigidState::of(&layout, x0);
+        let s = &frame.phi_t_m0 * x0.rows(layout.velocity(), layout.n_dof());
+        let eta = frame
+            .d
+            .clone()
+            .lu()
+            .solve(&x0.rows(StateLayout::ELASTIC, n_e).into_owned())
+            .ok_or(MultiRateError::Modal(ModalError::MassNotPositiveDefinite))?;
+        let job = ElasticJob {
+            forcing: DVector::zeros(n_e),
+            history_shift: DVector::zeros(n_e),
+            eta,
+            eta_dot: s.rows(6, n_e).into_owned(),
+            dynamic_pressure: 0.0,
+            pressure_over_speed: 0.0,
+            prime: false,
+            rigid_impulse: DVector::zeros(6),
+        };
+        let n = layout.n_dof();
+        let mut integrator = MultiRate {
+            options,
+            macro_step,
+            layout,
+            time: 0.0,
+            steps: 0,
+            position: rigid.position,
+            euler: rigid.euler,
+            rigid_momentum: s.fixed_rows::<6>(0).into_owned(),
+            rigid_history: [None, None, None],
+            modal_acceleration: DVector::zeros(n),
+            velocity_rate: DVector::zeros(n),
+            x: x0.clone(),
+            modal: DVector::zeros(n),
+            balance: DVector::zeros(n),
+            work: DVector::zeros(n),
+            scratch,
+            job: Some(Box::new(job)),
+            jobs: Some(job_tx),
+            results: result_rx,
+            thread: Some(thread),
+            omega_max,
+            frame,
+            control_effect,
+            rigid_feedback,
+            previous_controls: None,
+            control_change: DVector::zeros(n),
+        };
+        integrator.assemble_state();
+        integrator.bootstrap(model, u0, env)?;
+        Ok(integrator)
+    }
+
+    /// Fills the multistep histories before the first step, so that it is not an Euler step:
+    /// the forcing one and two macro steps back is evaluated at x₀ − j H ẋ₀ (j = 1, 2), and V̇₀
+    /// comes from the full right-hand side.
+    fn bootstrap(&mut self, model: &Model, u0: &Controls, env: &Environment) -> Result<(), MultiRateError> {
+        let (n, n_e) = (self.layout.n_dof(), self.layout.n_e);
+        let x0 = self.x.clone();
+        let mut x_dot = DVector::zeros(x0.len());
+        crate::dynamics::rhs(model, &x0, u0, env, 0.0, &mut self.scratch, &mut x_dot)?;
+        self.velocity_rate.copy_from(&x_dot.rows(self.layout.velocity(), n));
+        let d_inverse = self
+            .frame
+            .d
+            .clone()
+            .try_inverse()
+            .ok_or(MultiRateError::Modal(ModalError::MassNotPositiveDefinite))?;
+        let mut history = [None, None, None];
+        for j in [1usize, 2] {
+            let back = -(j as f64) * self.macro_step;
+            self.x = &x0 + &x_dot * back;
+            let t = back;
+            let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, t);
+            force_balance(model, &self.x, u0, env, t, &mut self.scratch)?;
+            self.balance.copy_from(self.scratch.balance());
+            subtract_mass_change(
+                self.scratch.mass_matrix(),
+                model.structure.mass.m0(),
+                &self.velocity_rate,
+                &mut self.balance,
+            );
+            self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
+            let eta = &d_inverse * self.x.rows(StateLayout::ELASTIC, n_e);
+            let eta_dot =
+                (self.frame.phi_t_m0.rows(6, n_e) * self.x.rows(self.layout.velocity(), n)).into_owned();
+            for k in 0..n_e {
+                self.modal[6 + k] += self.frame.omega_squared[k] * eta[k];
+            }
+            let pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
+            let mut rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
+            rest.gemv(-dynamic_pressure, &self.rigid_feedback.0, &eta, 1.0);
+            rest.gemv(-pressure_over_speed, &self.rigid_feedback.1, &eta_dot, 1.0);
+            let rigid = RigidState::of(&self.layout, &self.x);
+            history[j - 1] = Some(RigidRates {
+                momentum: rest,
+                position: rigid.direction_cosines().transpose() * rigid.v,
+                euler: euler_rates(rigid.euler.x, rigid.euler.y, &rigid.omega),
+            });
+            if j == 1 {
+                self.prime_elastic_history(eta, eta_dot, dynamic_pressure, pressure_over_speed)?;
+            }
+        }
+        self.rigid_history = history;
+        self.x = x0;
+        self.previous_controls = Some(*u0);
+        Ok(())
+    }
+
+    /// Hands the elastic thread the forcing of the step before the first one.
+    fn prime_elastic_history(
+        &mut self,
+        eta: DVector<f64>,
+        eta_dot: DVector<f64>,
+        dynamic_pressure: f64,
+        pressure_over_speed: f64,
+    ) -> Result<(), MultiRateError> {
+        let n_e = self.layout.n_e;
+        let mut job = self.job.take().ok_or(MultiRateError::ElasticThread)?;
+        let (eta_now, eta_dot_now) = (job.eta.clone(), job.eta_dot.clone());
+        job.forcing.copy_from(&self.modal.rows(6, n_e));
+        job.eta.copy_from(&eta);
+        job.eta_dot.copy_from(&eta_dot);
+        job.dynamic_pressure = dynamic_pressure;
+        job.pressure_over_speed = pressure_over_speed;
+        job.prime = true;
+        self.jobs
+            .as_ref()
+            .ok_or(MultiRateError::ElasticThread)?
+            .send(job)
+            .map_err(|_| MultiRateError::ElasticThread)?;
+        let mut job = receive_spinning(&self.results).map_err(|_| MultiRateError::ElasticThread)?;
+        job.prime = false;
+        job.eta.copy_from(&eta_now);
+        job.eta_dot.copy_from(&eta_dot_now);
+        self.job = Some(job);
+        Ok(())
+    }
+
+    /// The options in force.
+    pub fn options(&self) -> MultiRateOptions {
+        self.options
+    }
+
+    /// Simulation time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Macro steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The model state x at the current time.
+    pub fn state(&self) -> &DVector<f64> {
+        &self.x
+    }
+
+    /// (ω_max H, ω_max h): the stiffest retained mode against the macro step and the elastic
+    /// sub-step (the exact oscillator propagation has no stability limit in either).
+    pub fn stiffest_omega_h(&self) -> (f64, f64) {
+        (
+            self.omega_max * self.macro_step,
+            self.omega_max * self.macro_step / self.options.elastic_substeps as f64,
+        )
+    }
+
+    /// Frequency of the stiffest retained elastic mode, Hz.
+    pub fn stiffest_mode_hz(&self) -> f64 {
+        self.omega_max / std::f64::consts::TAU
+    }
+
+    /// Advances one macro step with the controls `u` held.
+    pub fn step(&mut self, model: &Model, u: &Controls, env: &Environment) -> Result<(), MultiRateError> {
+        let n_e = self.layout.n_e;
+        let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, self.time);
+        let mut job = self.job.take().ok_or(MultiRateError::ElasticThread)?;
+        self.shift_history_to(u, dynamic_pressure, &mut job.history_shift);
+        force_balance(model, &self.x, u, env, self.time, &mut self.scratch)?;
+        // b − ΔM V̇ with V̇ from the previous step's modal accelerations (moved to the new controls).
+        self.balance.copy_from(self.scratch.balance());
+        subtract_mass_change(
+            self.scratch.mass_matrix(),
+            model.structure.mass.m0(),
+            &self.velocity_rate,
+            &mut self.balance,
+        );
+        self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
+        for k in 0..n_e {
+            self.modal[6 + k] += self.frame.omega_squared[k] * job.eta[k];
+        }
+        job.forcing.copy_from(&self.modal.rows(6, n_e));
+        job.dynamic_pressure = dynamic_pressure;
+        job.pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
+        // The rigid forcing's part that moves with the elastic motion is integrated by the
+        // elastic thread; Adams–Bashforth gets the rest.
+        let mut rigid_rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
+        rigid_rest.gemv(-job.dynamic_pressure, &self.rigid_feedback.0, &job.eta, 1.0);
+        rigid_rest.gemv(-job.pressure_over_speed, &self.rigid_feedback.1, &job.eta_dot, 1.0);
+        // Modal accelerations at t_k, for ΔM V̇ of the next step.
+        self.modal_acceleration.copy_from(&self.modal);
+        for k in 0..n_e {
+            self.modal_acceleration[6 + k] -= self.frame.omega_squared[k] * job.eta[k];
+        }
+        self.jobs
+            .as_ref()
+            .ok_or(MultiRateError::ElasticThread)?
+            .send(job)
+            .map_err(|_| MultiRateError::ElasticThread)?;
+        // While the elastic thread works: the rigid part, and V̇ for the next step's ΔM V̇.
+        self.advance_rigid(rigid_rest);
+        self.velocity_rate.gemv(1.0, &self.frame.phi, &self.modal_acceleration, 0.0);
+        let job = receive_spinning(&self.results).map_err(|_| MultiRateError::ElasticThread)?;
+        self.rigid_momentum += job.rigid_impulse.fixed_rows::<6>(0);
+        self.job = Some(job);
+        self.time += self.macro_step;
+        self.steps += 1;
+        self.assemble_state();
+        Ok(())
+    }
+
+    /// When the controls change between steps (a zero-order-hold input), the forcing history of
+    /// the multistep formulas is moved to the new controls, G_{k−1} += Φᵀ (∂b/∂u) Δu, so that
+    /// the extrapolation sees only the state's evolution and a step input costs no order.
+    fn shift_history_to(&mut self, u: &Controls, dynamic_pressure: f64, elastic_shift: &mut DVector<f64>) {
+        elastic_shift.fill(0.0);
+        let previous = self.previous_controls.replace(*u);
+        let Some(previous) = previous else { return };
+        if previous == *u {
+            return;
+        }
+        let (now, before) = (u.to_array(), previous.to_array());
+        self.control_change.fill(0.0);
+        for k in 0..4 {
+            let scale = if k == 0 { 1.0 } else { dynamic_pressure };
+            self.control_change.axpy((now[k] - before[k]) * scale, &self.control_effect.column(k), 1.0);
+        }
+        let n_e = self.layout.n_e;
+        for rates in self.rigid_history.iter_mut().flatten() {
+            rates.momentum += self.control_change.fixed_rows::<6>(0);
+        }
+        // The accelerations jump with the controls: V̇ = Φ ṡ moves by Φ Δṡ.
+        self.velocity_rate.gemv(1.0, &self.frame.phi, &self.control_change, 1.0);
+        elastic_shift.copy_from(&self.control_change.rows(6, n_e));
+    }
+
+    /// Fourth-order Adams–Bashforth for s_r (the part of its forcing that does not move with
+    /// the elastic motion), R and Θ over the macro step (lower orders while the history fills).
+    fn advance_rigid(&mut self, forcing: Vector6<f64>) {
+        let rigid = RigidState::of(&self.layout, &self.x);
+        let now = RigidRates {
+            momentum: forcing,
+            position: rigid.direction_cosines().transpose() * rigid.v,
+            euler: euler_rates(rigid.euler.x, rigid.euler.y, &rigid.omega),
+        };
+        let h = self.macro_step;
+        let step = match &self.rigid_history {
+            [Some(a), Some(b), Some(c)] => {
+                now.combine(a, b, c, [55.0 / 24.0, -59.0 / 24.0, 37.0 / 24.0, -9.0 / 24.0])
+            }
+            [Some(a), Some(b), None] => now.combine(a, b, b, [23.0 / 12.0, -16.0 / 12.0, 5.0 / 12.0, 0.0]),
+            [Some(a), None, _] => now.combine(a, a, a, [1.5, -0.5, 0.0, 0.0]),
+            _ => now.combine(&now, &now, &now, [1.0, 0.0, 0.0, 0.0]),
+        };
+        self.rigid_momentum += step.momentum * h;
+        self.position += step.position * h;
+        self.euler += step.euler * h;
+        self.rigid_history = [Some(now), self.rigid_history[0], self.rigid_history[1]];
+    }
+
+    /// x = [R, Θ, D η, Φ (s_r, η̇)].
+    fn assemble_state(&mut self) {
+        let Some(job) = &self.job else { return };
+        let (n_e, layout) = (self.layout.n_e, self.layout);
+        self.x.fixed_rows_mut::<3>(StateLayout::POSITION).copy_from(&self.position);
+        self.x.fixed_rows_mut::<3>(StateLayout::EULER).copy_from(&self.euler);
+        self.x.rows_mut(StateLayout::ELASTIC, n_e).gemv(1.0, &self.frame.d, &job.eta, 0.0);
+        self.work.fixed_rows_mut::<6>(0).copy_from(&self.rigid_momentum);
+        self.work.rows_mut(6, n_e).copy_from(&job.eta_dot);
+        self.x.rows_mut(layout.velocity(), layout.n_dof()).gemv(1.0, &self.frame.phi, &self.work, 0.0);
+    }
+}
+
+impl Drop for MultiRate {
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// out −= (M − M₀) V̇, using that M − M₀ is zero outside the ω rows and columns (3..6).
+fn subtract_mass_change(m: &DMatrix<f64>, m0: &DMatrix<f64>, v_dot: &DVector<f64>, out: &mut DVector<f64>) {
+    let n = m.nrows();
+    for i in 0..n {
+        let change: f64 = if (3..6).contains(&i) {
+            (0..n).map(|j| (m[(i, j)] - m0[(i, j)]) * v_dot[j]).sum()
+        } else {
+            (3..6).map(|j| (m[(i, j)] - m0[(i, j)]) * v_dot[j]).sum()
+        };
+        out[i] -= change;
+    }
+}
+
+fn check_options(model: &Model, options: &MultiRateOptions) -> Result<(), MultiRateError> {
+    if model.options.support != Support::Free {
+        return Err(MultiRateError::Support);
+    }
+    let rate = options.coupling_rate_hz;
+    if !(rate.is_finite() && (10.0..=100_000.0).contains(&rate)) {
+        return Err(MultiRateError::Option {
+            field: "coupling_rate_hz",
+            reason: format!("{rate}: must be in [10, 100000] Hz"),
+        });
+    }
+    if !(1..=64).contains(&options.elastic_substeps) {
+        return Err(MultiRateError::Option {
+            field: "elastic_substeps",
+            reason: format!("{}: must be 1 to 64", options.elastic_substeps),
+        });
+    }
+    Ok(())
+}
+
+/// q̄ and the airspeed at the body origin.
+fn flight_pressure(x: &DVector<f64>, layout: &StateLayout, env: &Environment, t: f64) -> (f64, f64) {
+    if !env.aerodynamics {
+        return (0.0, 0.0);
+    }
+    let rigid = RigidState::of(layout, x);
+    let wind =
+        env.wind.map(|w| rigid.direction_cosines() * w.velocity_ned(&rigid.position, t)).unwrap_or_default();
+    let speed = (rigid.v - wind).norm();
+    (0.5 * env.atmosphere.density(-rigid.position.z) * speed * speed, speed)
+}
+
+/// Φᵀ ∂b/∂u at x0 (N × 4) by central differences: the surface columns per unit q̄ (lift is
+/// linear in the deflections), the thrust column as it is.
+fn control_effectiveness(
+    model: &Model,
+    frame: &ModalFrame,
+    x0: &DVector<f64>,
+    u0: &Controls,
+    env: &Environment,
+    scratch: &mut Scratch,
+) -> Result<DMatrix<f64>, MultiRateError> {
+    let layout = StateLayout::of(model);
+    let (q_bar, _) = flight_pressure(x0, &layout, env, 0.0);
+    let mut effect = DMatrix::zeros(layout.n_dof(), 4);
+    let base = u0.to_array();
+    for k in 0..4 {
+        let delta = if k == 0 { 1.0 } else { 1e-4 };
+        let scale = if k == 0 { 1.0 } else { q_bar };
+        if scale <= 0.0 {
+            continue;
+        }
+        let mut column = DVector::zeros(layout.n_dof());
+        for sign in [1.0, -1.0] {
+            let mut u = base;
+            u[k] += sign * delta;
+            force_balance(model, x0, &Controls::from_array(u), env, 0.0, scratch)?;
+            column.axpy(sign / (2.0 * delta * scale), scratch.balance(), 1.0);
+        }
+        effect.set_column(k, &(frame.phi.transpose() * column));
+    }
+    Ok(effect)
+}
+
+/// ∂G/∂η per unit q̄ and ∂G/∂η̇ per unit q̄/U at x0 (N × N_e), by central differences of the
+/// aerodynamic forces alone (gravity off, the structural stiffness excluded by construction).
+fn aeroelastic_feedback(
+    model: &Model,
+    frame: &ModalFrame,
+    x0: &DVector<f64>,
+    u0: &Controls,
+    env: &Environment,
+    scratch: &mut Scratch,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), MultiRateError> {
+    let layout = StateLayout::of(model);
+    let n_e = layout.n_e;
+    let (q_bar, speed) = flight_pressure(x0, &layout, env, 0.0);
+    if q_bar <= 0.0 {
+        return Ok((DMatrix::zeros(layout.n_dof(), n_e), DMatrix::zeros(layout.n_dof(), n_e)));
+    }
+    let d_inverse =
+        frame.d.clone().try_inverse().ok_or(MultiRateError::Modal(ModalError::MassNotPositiveDefinite))?;
+    let aero_only = Environment { gravity: false, ..*env };
+    let thrustless = Controls { thrust_n: 0.0, ..*u0 };
+    let mut elastic_forcing = |x: &DVector<f64>| -> Result<DVector<f64>, MultiRateError> {
+        force_balance(model, x, &thrustless, &aero_only, 0.0, scratch)?;
+        let b = scratch.balance().clone();
+        let mut g = frame.phi.transpose() * b;
+        let eta = &d_inverse * x.rows(StateLayout::ELASTIC, n_e);
+        for k in 0..n_e {
+            g[6 + k] += frame.omega_squared[k] * eta[k];
+        }
+        Ok(g)
+    };
+    let mut stiffness = DMatrix::zeros(layout.n_dof(), n_e);
+    let mut damping = DMatrix::zeros(layout.n_dof(), n_e);
+    let delta = 1e-4;
+    for k in 0..n_e {
+        let mut plus = x0.clone();
+        let mut minus = x0.clone();
+        let column = frame.d.column(k);
+        plus.rows_mut(StateLayout::ELASTIC, n_e).axpy(delta, &column, 1.0);
+        minus.rows_mut(StateLayout::ELASTIC, n_e).axpy(-delta, &column, 1.0);
+        let d = (elastic_forcing(&plus)? - elastic_forcing(&minus)?) / (2.0 * delta * q_bar);
+        stiffness.set_column(k, &d);
+        let mut plus = x0.clone();
+        let mut minus = x0.clone();
+        let velocity = frame.phi.column(6 + k);
+        plus.rows_mut(layout.velocity(), layout.n_dof()).axpy(delta, &velocity, 1.0);
+        minus.rows_mut(layout.velocity(), layout.n_dof()).axpy(-delta, &velocity, 1.0);
+        let d = (elastic_forcing(&plus)? - elastic_forcing(&minus)?) / (2.0 * delta * q_bar / speed);
+        damping.set_column(k, &d);
+    }
+    Ok((stiffness, damping))
+}

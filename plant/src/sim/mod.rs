@@ -1,0 +1,383 @@
+//! Batch simulation of a scenario in one process (the simulator the plant process and the FMU
+//! drive): trim, inputs and wind, the chosen integrator, a decimated log and a summary.
+
+pub mod inputs;
+pub mod scenario;
+
+use std::fmt;
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::atmosphere::isa;
+use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Scratch, StateLayout};
+use crate::integrate::{DormandPrince, MultiRate, MultiRateError, MultiRateOptions, Rk4, Tolerances};
+use crate::modal::vacuum_modes;
+use crate::model::{Model, ModelError, ModelOptions};
+use crate::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
+use inputs::{
+    controls_at, design_gust_velocity, ControlInput, DiscreteGust, GustDirection, ScenarioWind, Turbulence,
+};
+use scenario::{IntegratorKind, Scenario, ScenarioError};
+
+/// Elastic modal amplitudes written to the log.
+const LOGGED_MODES: usize = 8;
+
+/// Why a simulation could not run.
+#[derive(Debug)]
+pub enum SimError {
+    /// The scenario is invalid.
+    Scenario(ScenarioError),
+    /// The data set or the model.
+    Model(ModelError),
+    /// The trim.
+    Trim(TrimError),
+    /// The production integrator.
+    Integrator(MultiRateError),
+    /// The equations of motion.
+    Dynamics(DynamicsError),
+}
+
+impl fmt::Display for SimError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Scenario(e) => write!(f, "{e}"),
+            Self::Model(e) => write!(f, "{e}"),
+            Self::Trim(e) => write!(f, "{e}"),
+            Self::Integrator(e) => write!(f, "{e}"),
+            Self::Dynamics(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+impl From<ScenarioError> for SimError {
+    fn from(e: ScenarioError) -> Self {
+        Self::Scenario(e)
+    }
+}
+
+/// A scenario made ready to fly: model, trim, inputs and wind.
+pub struct Prepared {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The model flown.
+    pub model: Model,
+    /// Its trim.
+    pub trim: Trim,
+    /// Control inputs.
+    pub inputs: Vec<ControlInput>,
+    /// Gust and turbulence.
+    pub wind: ScenarioWind,
+}
+
+/// Builds the model, trims it and resolves the inputs (files relative to `base_dir`).
+pub fn prepare(scenario: Scenario, source: &str, base_dir: &Path) -> Result<Prepared, SimError> {
+    let data = match &scenario.model.data {
+        Some(path) => crate::data::AircraftData::from_file(&base_dir.join(path)).map_err(ModelError::Data),
+        None => crate::sample::gtm().map_err(ModelError::Data),
+    }
+    .map_err(SimError::Model)?;
+    let full = Model::build(data, ModelOptions::with_n(scenario.model.n)).map_err(SimError::Model)?;
+    let model = match scenario.model.reduced_modes {
+        Some(m) => full.reduced(m).map_err(SimError::Model)?,
+        None => full,
+    };
+    let request = TrimRequest {
+        mach: scenario.trim.mach,
+        altitude_m: scenario.trim.altitude_m,
+        ..TrimRequest::default()
+    };
+    let trim = trim_level_flight(&model, &request).map_err(SimError::Trim)?;
+    let inputs = scenario.control_inputs(source, base_dir).map_err(SimError::Scenario)?;
+    let wind = scenario_wind(&scenario, &trim, &model);
+    Ok(Prepared { scenario, model, trim, inputs, wind })
+}
+
+fn scenario_wind(s: &Scenario, trim: &Trim, model: &Model) -> ScenarioWind {
+    let altitude = s.trim.altitude_m;
+    let nose_x = model.structure.mass_points.p0.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
+    let gust = s.gust.as_ref().map(|g| {
+        let density_ratio = isa(altitude).density_kg_m3 / isa(0.0).density_kg_m3;
+        DiscreteGust {
+            front_x_m: trim.airspeed_m_s * g.start_s + nose_x,
+            gradient_m: g.gradient_m,
+            amplitude_m_s: g.amplitude_m_s.unwrap_or_else(|| {
+                design_gust_velocity(g.gradient_m, altitude, g.alleviation_factor, density_ratio)
+            }),
+            direction: if g.direction == "lateral" {
+                GustDirection::Lateral
+            } else {
+                GustDirection::Vertical
+            },
+        }
+    });
+    let turbulence =
+        s.turbulence.map(|t| Turbulence::von_karman(t.intensity_m_s, t.length_scale_m, t.components, t.seed));
+    ScenarioWind { gust, turbulence }
+}
+
+/// The integrator driven one macro step at a time (controls held over the step).
+enum Driver {
+    MultiRate(Box<MultiRate>),
+    Rk4 { rk4: Box<Rk4>, x: DVector<f64>, substeps: usize, h: f64 },
+    Dopri { dp: Box<DormandPrince>, x: DVector<f64> },
+}
+
+impl Driver {
+    fn state(&self) -> &DVector<f64> {
+        match self {
+            Self::MultiRate(m) => m.state(),
+            Self::Rk4 { x, .. } | Self::Dopri { x, .. } => x,
+        }
+    }
+
+    fn step(
+        &mut self,
+        model: &Model,
+        u: &Controls,
+        env: &Environment,
+        t: f64,
+        macro_step: f64,
+    ) -> Result<(), SimError> {
+        match self {
+            Self::MultiRate(m) => m.step(model, u, env).map_err(SimError::Integrator),
+            Self::Rk4 { rk4, x, substeps, h } => {
+                for k in 0..*substeps {
+                    rk4.step(model, x, u, env, t + k as f64 * *h, *h).map_err(SimError::Dynamics)?;
+                }
+                Ok(())
+            }
+            Self::Dopri { dp, x } => {
+                dp.advance(model, x, u, env, t, t + macro_step).map_err(SimError::Dynamics)
+            }
+        }
+    }
+}
+
+/// Time histories: column names (with units) and rows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Log {
+    /// Column names, units as suffixes.
+    pub columns: Vec<String>,
+    /// One row per logged instant.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Log {
+    /// The values of the named column.
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let k = self.columns.iter().position(|c| c == name)?;
+        Some(self.rows.iter().map(|r| r[k]).collect())
+    }
+
+    /// CSV text with a header line; full precision, so that identical runs give identical files.
+    pub fn to_csv(&self) -> String {
+        let mut out = self.columns.join(",");
+        out.push('\n');
+        for row in &self.rows {
+            let cells: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// What a run reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall time of the integration loop, s.
+    pub wall_time_s: f64,
+    /// Macro steps.
+    pub steps: u64,
+    /// Integrator name.
+    pub integrator: &'static str,
+    /// Frequency of the stiffest retained mode, Hz.
+    pub stiffest_mode_hz: f64,
+    /// ω_max times the macro step and times the innermost step.
+    pub omega_h: (f64, f64),
+}
+
+impl Summary {
+    /// Simulated over wall time.
+    pub fn real_time_factor(&self) -> f64 {
+        self.sim_time_s / self.wall_time_s.max(1e-12)
+    }
+}
+
+/// Runs a prepared scenario; `progress` is called with the fraction done (0..1) about a
+/// hundred times.
+pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary), SimError> {
+    let s = &p.scenario;
+    let model = &p.model;
+    let env = Environment { wind: Some(&p.wind), ..Environment::default() };
+    let x0 = initial_state(p);
+    let macro_step = 1.0 / s.integrator.coupling_rate_hz;
+    let steps = (s.duration_s / macro_step).round() as u64;
+    let log_every = ((s.integrator.coupling_rate_hz / s.output.log_rate_hz).round() as u64).max(1);
+    let modes = vacuum_modes(model).map_err(|e| SimError::Model(ModelError::Modal(e)))?;
+    let omega_max = modes.omega_squared.last().copied().unwrap_or(0.0).max(0.0).sqrt();
+    let modal_projection = modal_projection(model, &modes);
+    let (mut driver, integrator, inner_step) = driver_for(p, &x0, &env, macro_step)?;
+    let mut log = Log { columns: log_columns(model), rows: Vec::new() };
+    let mut scratch = Scratch::new(model);
+    let start = Instant::now();
+    let report_every = (steps / 100).max(1);
+    for k in 0..=steps {
+        let t = k as f64 * macro_step;
+        let u = controls_at(&p.trim.controls, &p.inputs, t);
+        if k % log_every == 0 {
+            log.rows.push(log_row(model, driver.state(), &u, &env, t, &modal_projection, &mut scratch)?);
+        }
+        if k == steps {
+            break;
+        }
+        driver.step(model, &u, &env, t, macro_step)?;
+        if k % report_every == 0 {
+            progress(k as f64 / steps as f64);
+        }
+    }
+    progress(1.0);
+    let summary = Summary {
+        sim_time_s: steps as f64 * macro_step,
+        wall_time_s: start.elapsed().as_secs_f64(),
+        steps,
+        integrator,
+        stiffest_mode_hz: omega_max / std::f64::consts::TAU,
+        omega_h: (omega_max * macro_step, omega_max * inner_step),
+    };
+    Ok((log, summary))
+}
+
+fn driver_for(
+    p: &Prepared,
+    x0: &DVector<f64>,
+    env: &Environment,
+    macro_step: f64,
+) -> Result<(Driver, &'static str, f64), SimError> {
+    let i = &p.scenario.integrator;
+    Ok(match i.kind {
+        IntegratorKind::Multirate => {
+            let options = MultiRateOptions {
+                coupling_rate_hz: i.coupling_rate_hz,
+                elastic_substeps: i.elastic_substeps,
+            };
+            let m =
+                MultiRate::new(&p.model, x0, &p.trim.controls, env, options).map_err(SimError::Integrator)?;
+            (Driver::MultiRate(Box::new(m)), "multirate", macro_step / i.elastic_substeps as f64)
+        }
+        IntegratorKind::Rk4 => {
+            let substeps = (macro_step / i.rk4_step_s).round() as usize;
+            let h = macro_step / substeps as f64;
+            (Driver::Rk4 { rk4: Box::new(Rk4::new(&p.model)), x: x0.clone(), substeps, h }, "rk4", h)
+        }
+        IntegratorKind::Dopri5 => {
+            let tolerances = Tolerances { relative: i.relative_tolerance, absolute: i.absolute_tolerance };
+            (
+                Driver::Dopri { dp: Box::new(DormandPrince::new(&p.model, tolerances)), x: x0.clone() },
+                "dopri5",
+                macro_step,
+            )
+        }
+    })
+}
+
+/// The trim state plus the scenario's `[initial]` perturbation.
+pub fn initial_state(p: &Prepared) -> DVector<f64> {
+    let layout = StateLayout::of(&p.model);
+    let mut x = p.trim.state.clone();
+    let i = &p.scenario.initial;
+    for k in 0..3 {
+        x[StateLayout::POSITION + k] += i.position_m[k];
+        x[StateLayout::EULER + k] += i.euler_rad[k];
+        x[layout.linear_velocity() + k] += i.body_velocity_m_s[k];
+        x[layout.angular_velocity() + k] += i.body_rates_rad_s[k];
+    }
+    x
+}
+
+/// D⁻¹ for the first logged modes: η = (D⁻¹ q_e), D the elastic rows of the elastic modes.
+fn modal_projection(model: &Model, modes: &crate::modal::VacuumModes) -> DMatrix<f64> {
+    let n_e = model.n_e();
+    let d = modes.shapes.view((6, 6), (n_e, n_e)).into_owned();
+    let inverse = d.try_inverse().unwrap_or_else(|| DMatrix::zeros(n_e, n_e));
+    inverse.rows(0, n_e.min(LOGGED_MODES)).into_owned()
+}
+
+fn log_columns(model: &Model) -> Vec<String> {
+    let mut c: Vec<String> = [
+        "time_s",
+        "X_m",
+        "Y_m",
+        "altitude_m",
+        "phi_rad",
+        "theta_rad",
+        "psi_rad",
+        "u_m_s",
+        "v_m_s",
+        "w_m_s",
+        "p_rad_s",
+        "q_rad_s",
+        "r_rad_s",
+        "alpha_rad",
+        "beta_rad",
+        "airspeed_m_s",
+        "mach",
+        "load_factor",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    c.extend(Controls::NAMES.iter().map(|s| s.to_string()));
+    for s in &model.sensors {
+        c.push(format!("tip_deflection_{}_m", s.component));
+    }
+    for s in &model.sensors {
+        c.push(format!("root_bending_moment_{}_Nm", s.component));
+    }
+    c.extend((0..model.n_e().min(LOGGED_MODES)).map(|k| format!("mode{}_amplitude", k + 7)));
+    c
+}
+
+fn log_row(
+    model: &Model,
+    x: &DVector<f64>,
+    u: &Controls,
+    env: &Environment,
+    t: f64,
+    modal_projection: &DMatrix<f64>,
+    scratch: &mut Scratch,
+) -> Result<Vec<f64>, SimError> {
+    let o = outputs(model, x, u, env, t, scratch).map_err(SimError::Dynamics)?;
+    let mut row = vec![
+        t,
+        o.position_ned_m.x,
+        o.position_ned_m.y,
+        o.altitude_m,
+        o.euler_rad.x,
+        o.euler_rad.y,
+        o.euler_rad.z,
+        o.body_velocity_m_s.x,
+        o.body_velocity_m_s.y,
+        o.body_velocity_m_s.z,
+        o.body_rates_rad_s.x,
+        o.body_rates_rad_s.y,
+        o.body_rates_rad_s.z,
+        o.alpha_rad,
+        o.beta_rad,
+        o.airspeed_m_s,
+        o.mach,
+        o.load_factor,
+    ];
+    row.extend(u.to_array());
+    row.extend(o.tip_deflection_m.iter().map(|(_, v)| *v));
+    row.extend(o.root_bending_moment_nm.iter().map(|(_, v)| *v));
+    let q = x.rows(StateLayout::ELASTIC, model.n_e());
+    row.extend((modal_projection * q).iter());
+    Ok(row)
+}

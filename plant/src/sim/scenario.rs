@@ -1,0 +1,479 @@
+//! Scenario files (TOML): what to fly, checked on load with the file, the field and the reason.
+//!
+//! ```toml
+//! name = "elevator doublet"
+//! duration_s = 20.0
+//! [model]       # data (path relative to this file; the embedded GTM when absent), n, reduced_modes
+//! [trim]        # mach, altitude_m
+//! [integrator]  # kind = "multirate" | "rk4" | "dopri5", coupling_rate_hz, elastic_substeps,
+//!               # rk4_step_s, relative_tolerance, absolute_tolerance
+//! [output]      # log_rate_hz, plots
+//! [initial]     # perturbations of the trim: position_m, euler_rad, body_velocity_m_s, body_rates_rad_s
+//! [[input]]     # control, shape = "step" | "pulse" | "doublet" | "sweep" | "csv", start_s,
+//!               # duration_s, amplitude, f_start_hz, f_end_hz, file
+//! [gust]        # gradient_m, amplitude_m_s (default: CS-25.341 U_ds), alleviation_factor,
+//!               # start_s (when the nose meets the front), direction = "vertical" | "lateral"
+//! [turbulence]  # intensity_m_s, length_scale_m, seed, components
+//! ```
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::inputs::{ControlChannel, ControlInput, Shape};
+use crate::structure::shape::MAX_SHAPE_FUNCTIONS;
+
+/// A scenario as written in the file.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Free-text name.
+    #[serde(default)]
+    pub name: String,
+    /// Simulated time, s.
+    pub duration_s: f64,
+    /// The aircraft model.
+    #[serde(default)]
+    pub model: ModelSection,
+    /// The trim point the flight starts from.
+    #[serde(default)]
+    pub trim: TrimSection,
+    /// How to integrate.
+    #[serde(default)]
+    pub integrator: IntegratorSection,
+    /// What to write.
+    #[serde(default)]
+    pub output: OutputSection,
+    /// Perturbation of the trim state at t = 0.
+    #[serde(default)]
+    pub initial: InitialSection,
+    /// Control inputs added to the trim controls.
+    #[serde(default)]
+    pub input: Vec<InputSection>,
+    /// A discrete gust.
+    pub gust: Option<GustSection>,
+    /// Continuous turbulence.
+    pub turbulence: Option<TurbulenceSection>,
+}
+
+/// `[model]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSection {
+    /// Data file, relative to the scenario file; the embedded notional GTM when absent.
+    pub data: Option<PathBuf>,
+    /// Shape functions per displacement (1..=12).
+    pub n: usize,
+    /// Fly the reduced model on this many elastic modes.
+    pub reduced_modes: Option<usize>,
+}
+
+impl Default for ModelSection {
+    fn default() -> Self {
+        Self { data: None, n: crate::model::DEFAULT_SHAPE_FUNCTIONS, reduced_modes: None }
+    }
+}
+
+/// `[trim]`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrimSection {
+    /// Mach number.
+    pub mach: f64,
+    /// Altitude, m.
+    pub altitude_m: f64,
+}
+
+impl Default for TrimSection {
+    fn default() -> Self {
+        Self { mach: 0.8, altitude_m: 9144.0 }
+    }
+}
+
+/// The integrator kinds.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum IntegratorKind {
+    /// The production multi-rate scheme.
+    Multirate,
+    /// Fixed-step RK4 (reference).
+    Rk4,
+    /// Adaptive Dormand–Prince 5(4) (reference).
+    Dopri5,
+}
+
+/// `[integrator]`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegratorSection {
+    /// Which integrator.
+    pub kind: IntegratorKind,
+    /// Coupling rate: the rate at which controls are sampled (and the multi-rate macro step), Hz.
+    pub coupling_rate_hz: f64,
+    /// Elastic sub-steps per macro step (multirate).
+    pub elastic_substeps: usize,
+    /// RK4 step, s (must divide the macro step).
+    pub rk4_step_s: f64,
+    /// Dopri5 relative tolerance.
+    pub relative_tolerance: f64,
+    /// Dopri5 absolute tolerance.
+    pub absolute_tolerance: f64,
+}
+
+impl Default for IntegratorSection {
+    fn default() -> Self {
+        Self {
+            kind: IntegratorKind::Multirate,
+            coupling_rate_hz: 1000.0,
+            elastic_substeps: 4,
+            rk4_step_s: 1e-4,
+            relative_tolerance: 1e-8,
+            absolute_tolerance: 1e-9,
+        }
+    }
+}
+
+/// `[output]`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Rows of log.csv per second.
+    pub log_rate_hz: f64,
+    /// Write plots.
+    pub plots: bool,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self { log_rate_hz: 100.0, plots: true }
+    }
+}
+
+/// `[initial]`: added to the trim state.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialSection {
+    /// Position offset, NED, m.
+    pub position_m: [f64; 3],
+    /// Euler-angle offset, rad.
+    pub euler_rad: [f64; 3],
+    /// Body velocity offset, m/s.
+    pub body_velocity_m_s: [f64; 3],
+    /// Body-rate offset, rad/s.
+    pub body_rates_rad_s: [f64; 3],
+}
+
+/// `[[input]]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InputSection {
+    /// thrust | aileron | elevator | rudder.
+    pub control: String,
+    /// step | pulse | doublet | sweep | csv.
+    pub shape: String,
+    /// Start, s.
+    #[serde(default)]
+    pub start_s: f64,
+    /// Duration, s (pulse, doublet, sweep).
+    #[serde(default)]
+    pub duration_s: f64,
+    /// Amplitude, N or rad (scales a CSV table).
+    pub amplitude: f64,
+    /// Sweep start frequency, Hz.
+    pub f_start_hz: Option<f64>,
+    /// Sweep end frequency, Hz.
+    pub f_end_hz: Option<f64>,
+    /// CSV file (time_s, value per line; relative to the scenario file).
+    pub file: Option<PathBuf>,
+}
+
+/// `[gust]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GustSection {
+    /// Gradient distance H, m (9 to 107).
+    pub gradient_m: f64,
+    /// Design gust velocity (true airspeed), m/s; CS-25.341's U_ds when absent.
+    pub amplitude_m_s: Option<f64>,
+    /// Flight profile alleviation factor F_g (CS-25.341), 0..1.
+    #[serde(default = "one")]
+    pub alleviation_factor: f64,
+    /// When the nose meets the gust front, s.
+    pub start_s: f64,
+    /// vertical | lateral.
+    #[serde(default = "vertical")]
+    pub direction: String,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn vertical() -> String {
+    "vertical".into()
+}
+
+/// `[turbulence]`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TurbulenceSection {
+    /// Standard deviation of each component, m/s.
+    pub intensity_m_s: f64,
+    /// Scale length L, m.
+    #[serde(default = "default_scale")]
+    pub length_scale_m: f64,
+    /// Seed of the phases.
+    #[serde(default)]
+    pub seed: u64,
+    /// Cosines per axis.
+    #[serde(default = "default_components")]
+    pub components: usize,
+}
+
+fn default_scale() -> f64 {
+    762.0
+}
+
+fn default_components() -> usize {
+    64
+}
+
+/// A scenario that cannot be used.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioError {
+    /// The file.
+    pub source: String,
+    /// The field (TOML path), empty for file-level problems.
+    pub field: String,
+    /// Why.
+    pub reason: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}: {}", self.source, self.reason)
+        } else {
+            write!(f, "{}: field '{}': {}", self.source, self.field, self.reason)
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
+        let source = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            source: source.clone(),
+            field: String::new(),
+            reason: format!("cannot read the file: {e}"),
+        })?;
+        Self::from_toml_str(&text, &source)
+    }
+
+    /// Parses and validates TOML text; `source` names it in errors.
+    pub fn from_toml_str(text: &str, source: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError {
+            source: source.to_string(),
+            field: String::new(),
+            reason: e.to_string().trim().replace('\n', " "),
+        })?;
+        scenario.validate(source)?;
+        Ok(scenario)
+    }
+
+    /// Checks every value's range.
+    pub fn validate(&self, source: &str) -> Result<(), ScenarioError> {
+        let err = |field: &str, reason: String| {
+            Err(ScenarioError { source: source.into(), field: field.into(), reason })
+        };
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(self.duration_s) {
+            return err("duration_s", format!("{}: must be positive", self.duration_s));
+        }
+        if !(1..=MAX_SHAPE_FUNCTIONS).contains(&self.model.n) {
+            return err("model.n", format!("{}: must be 1 to {MAX_SHAPE_FUNCTIONS}", self.model.n));
+        }
+        if self.model.reduced_modes == Some(0) {
+            return err("model.reduced_modes", "must be at least 1".into());
+        }
+        let i = &self.integrator;
+        if !(positive(i.coupling_rate_hz) && i.coupling_rate_hz >= 10.0 && i.coupling_rate_hz <= 100_000.0) {
+            return err(
+                "integrator.coupling_rate_hz",
+                format!("{}: must be in [10, 100000]", i.coupling_rate_hz),
+            );
+        }
+        if !(1..=64).contains(&i.elastic_substeps) {
+            return err("integrator.elastic_substeps", format!("{}: must be 1 to 64", i.elastic_substeps));
+        }
+        let substeps = 1.0 / (i.coupling_rate_hz * i.rk4_step_s);
+        if !(positive(i.rk4_step_s) && (substeps - substeps.round()).abs() < 1e-6 && substeps >= 0.999) {
+            return err(
+                "integrator.rk4_step_s",
+                format!("{}: must divide the macro step 1/coupling_rate_hz", i.rk4_step_s),
+            );
+        }
+        if !(positive(i.relative_tolerance) && positive(i.absolute_tolerance)) {
+            return err("integrator.relative_tolerance", "tolerances must be positive".into());
+        }
+        if !(positive(self.output.log_rate_hz) && self.output.log_rate_hz <= i.coupling_rate_hz) {
+            return err(
+                "output.log_rate_hz",
+                format!("{}: must be positive and at most the coupling rate", self.output.log_rate_hz),
+            );
+        }
+        let all_finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        let init = &self.initial;
+        for (name, v) in [
+            ("initial.position_m", &init.position_m),
+            ("initial.euler_rad", &init.euler_rad),
+            ("initial.body_velocity_m_s", &init.body_velocity_m_s),
+            ("initial.body_rates_rad_s", &init.body_rates_rad_s),
+        ] {
+            if !all_finite(v) {
+                return err(name, "must be finite".into());
+            }
+        }
+        self.validate_wind(source)
+    }
+
+    fn validate_wind(&self, source: &str) -> Result<(), ScenarioError> {
+        let err = |field: &str, reason: String| {
+            Err(ScenarioError { source: source.into(), field: field.into(), reason })
+        };
+        if let Some(g) = &self.gust {
+            if !(9.0..=107.0).contains(&g.gradient_m) {
+                return err(
+                    "gust.gradient_m",
+                    format!("{}: CS-25.341 gradients are 9 to 107 m", g.gradient_m),
+                );
+            }
+            if g.amplitude_m_s.is_some_and(|a| !a.is_finite() || a.abs() > 50.0) {
+                return err("gust.amplitude_m_s", "must be finite and at most 50 m/s".into());
+            }
+            if !(0.0..=1.0).contains(&g.alleviation_factor) {
+                return err(
+                    "gust.alleviation_factor",
+                    format!("{}: must be in [0, 1]", g.alleviation_factor),
+                );
+            }
+            if !(g.start_s.is_finite() && g.start_s >= 0.0) {
+                return err("gust.start_s", "must be at least 0".into());
+            }
+            if g.direction != "vertical" && g.direction != "lateral" {
+                return err("gust.direction", format!("'{}': must be vertical or lateral", g.direction));
+            }
+        }
+        if let Some(t) = &self.turbulence {
+            if !(t.intensity_m_s.is_finite() && (0.0..=20.0).contains(&t.intensity_m_s)) {
+                return err("turbulence.intensity_m_s", format!("{}: must be in [0, 20]", t.intensity_m_s));
+            }
+            if !(t.length_scale_m.is_finite() && t.length_scale_m > 1.0) {
+                return err("turbulence.length_scale_m", "must exceed 1 m".into());
+            }
+            if !(1..=4096).contains(&t.components) {
+                return err("turbulence.components", format!("{}: must be 1 to 4096", t.components));
+            }
+        }
+        Ok(())
+    }
+
+    /// The control inputs, reading CSV tables relative to `base_dir`.
+    pub fn control_inputs(&self, source: &str, base_dir: &Path) -> Result<Vec<ControlInput>, ScenarioError> {
+        self.input.iter().enumerate().map(|(k, s)| s.to_input(k, source, base_dir)).collect()
+    }
+}
+
+impl InputSection {
+    fn to_input(&self, k: usize, source: &str, base_dir: &Path) -> Result<ControlInput, ScenarioError> {
+        let field = |name: &str| format!("input[{k}].{name}");
+        let err =
+            |name: &str, reason: String| ScenarioError { source: source.into(), field: field(name), reason };
+        let channel = ControlChannel::from_name(&self.control).ok_or_else(|| {
+            err(
+                "control",
+                format!("unknown control '{}' (known: {})", self.control, ControlChannel::NAMES.join(", ")),
+            )
+        })?;
+        if !(self.start_s.is_finite() && self.start_s >= 0.0) {
+            return Err(err("start_s", format!("{}: must be at least 0", self.start_s)));
+        }
+        if !self.amplitude.is_finite() {
+            return Err(err("amplitude", "must be finite".into()));
+        }
+        let needs_duration = matches!(self.shape.as_str(), "pulse" | "doublet" | "sweep");
+        if needs_duration && !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return Err(err(
+                "duration_s",
+                format!("{}: a {} needs a positive duration", self.duration_s, self.shape),
+            ));
+        }
+        let shape = match self.shape.as_str() {
+            "step" => Shape::Step,
+            "pulse" => Shape::Pulse,
+            "doublet" => Shape::Doublet,
+            "sweep" => {
+                let f = |v: Option<f64>, name: &str| match v {
+                    Some(x) if x.is_finite() && x >= 0.0 => Ok(x),
+                    _ => Err(err(name, "a sweep needs a non-negative frequency".into())),
+                };
+                Shape::Sweep {
+                    f_start_hz: f(self.f_start_hz, "f_start_hz")?,
+                    f_end_hz: f(self.f_end_hz, "f_end_hz")?,
+                }
+            }
+            "csv" => {
+                let file =
+                    self.file.as_ref().ok_or_else(|| err("file", "a csv input needs a file".into()))?;
+                let (times_s, values) = read_table(&base_dir.join(file)).map_err(|r| err("file", r))?;
+                Shape::Table { times_s, values }
+            }
+            other => {
+                return Err(err(
+                    "shape",
+                    format!("unknown shape '{other}' (known: step, pulse, doublet, sweep, csv)"),
+                ))
+            }
+        };
+        Ok(ControlInput {
+            channel,
+            shape,
+            start_s: self.start_s,
+            duration_s: self.duration_s,
+            amplitude: self.amplitude,
+        })
+    }
+}
+
+/// A two-column CSV table (time_s, value), '#' comments and one header line allowed.
+fn read_table(path: &Path) -> Result<(Vec<f64>, Vec<f64>), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let (mut times, mut values) = (Vec::new(), Vec::new());
+    for (line_no, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parsed: Option<Vec<f64>> = cells.iter().map(|c| c.parse::<f64>().ok()).collect();
+        match parsed {
+            Some(v) if v.len() == 2 && v.iter().all(|x| x.is_finite()) => {
+                if times.last().is_some_and(|t| v[0] <= *t) {
+                    return Err(format!("{} line {}: times must increase", path.display(), line_no + 1));
+                }
+                times.push(v[0]);
+                values.push(v[1]);
+            }
+            None if times.is_empty() && line_no == 0 => {} // header
+            _ => return Err(format!("{} line {}: expected 'time_s,value'", path.display(), line_no + 1)),
+        }
+    }
+    if times.is_empty() {
+        return Err(format!("{}: no rows", path.display()));
+    }
+    Ok((times, values))
+}

@@ -1,0 +1,315 @@
+//! Time simulation (issue: multi-rate integrator): conservation in vacuum, trim hold, the
+//! linear model's doublet response, convergence to the single-rate reference, full against
+//! reduced model, determinism.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use plant::dynamics::{Controls, Environment, StateLayout};
+use plant::frames::direction_cosines;
+use plant::integrate::{DormandPrince, MultiRate, MultiRateOptions, Rk4, Tolerances};
+use plant::linear::linearize;
+use plant::trim::{trim_level_flight, Trim, TrimRequest};
+use plant::{sample, Model, ModelOptions};
+
+fn gtm(n: usize) -> Model {
+    Model::build(sample::gtm().unwrap(), ModelOptions::with_n(n)).unwrap()
+}
+
+fn trimmed(model: &Model) -> Trim {
+    trim_level_flight(model, &TrimRequest::default()).unwrap()
+}
+
+/// A 0.5° elevator doublet starting at 1 s, 0.5 s up and 0.5 s down, on top of the trim.
+fn doublet(trim: &Controls, t: f64) -> Controls {
+    let amplitude = 0.5f64.to_radians();
+    let offset = if (1.0..1.5).contains(&t) {
+        amplitude
+    } else if (1.5..2.0).contains(&t) {
+        -amplitude
+    } else {
+        0.0
+    };
+    Controls { elevator_rad: trim.elevator_rad + offset, ..*trim }
+}
+
+/// States every macro step of a multi-rate run (index 0 = initial state).
+fn fly_multirate(
+    model: &Model,
+    x0: &DVector<f64>,
+    trim: &Controls,
+    env: &Environment,
+    options: MultiRateOptions,
+    duration_s: f64,
+    controls: impl Fn(f64) -> Controls,
+) -> Vec<DVector<f64>> {
+    let mut m = MultiRate::new(model, x0, trim, env, options).unwrap();
+    let h = 1.0 / options.coupling_rate_hz;
+    let steps = (duration_s / h).round() as usize;
+    let mut states = vec![m.state().clone()];
+    for k in 0..steps {
+        m.step(model, &controls(k as f64 * h), env).unwrap();
+        states.push(m.state().clone());
+    }
+    states
+}
+
+/// Energy, inertial linear momentum and angular momentum about the inertial origin.
+fn invariants(model: &Model, x: &DVector<f64>) -> (f64, Vector3<f64>, Vector3<f64>) {
+    let layout = StateLayout::of(model);
+    let q = x.rows(StateLayout::ELASTIC, layout.n_e).into_owned();
+    let v = x.rows(layout.velocity(), layout.n_dof()).into_owned();
+    let p = model.structure.mass.eval(&q) * &v;
+    let energy = 0.5 * v.dot(&p) + 0.5 * q.dot(&(&model.structure.stiffness * &q));
+    let c = direction_cosines(x[3], x[4], x[5]);
+    let linear = c.transpose() * p.fixed_rows::<3>(0);
+    let r = x.fixed_rows::<3>(0).into_owned();
+    let angular = r.cross(&linear) + c.transpose() * p.fixed_rows::<3>(3);
+    (energy, linear, angular)
+}
+
+#[test]
+fn energy_and_momentum_are_conserved_in_vacuum() {
+    // Flying at 240 m/s, tumbling at 8°/s and vibrating in its first four elastic modes.
+    let model = gtm(5);
+    let layout = StateLayout::of(&model);
+    let mut x0 = DVector::zeros(layout.len());
+    let v = layout.velocity();
+    x0.rows_mut(v, 6).copy_from(&DVector::from_vec(vec![240.0, 3.0, 12.0, 0.05, 0.1, -0.08]));
+    let modes = plant::modal::vacuum_modes(&model).unwrap();
+    for k in 0..4 {
+        x0.rows_mut(StateLayout::ELASTIC, layout.n_e).axpy(0.05, &modes.elastic_part(6 + k), 1.0);
+    }
+    let env = Environment::vacuum();
+    let mut drift = Vec::new();
+    for rate in [1000.0, 2000.0, 4000.0] {
+        let options = MultiRateOptions { coupling_rate_hz: rate, ..MultiRateOptions::default() };
+        let states =
+            fly_multirate(&model, &x0, &Controls::default(), &env, options, 10.0, |_| Controls::default());
+        let (e0, l0, h0) = invariants(&model, &states[0]);
+        let (e1, l1, h1) = invariants(&model, states.last().unwrap());
+        let d = ((e1 - e0).abs() / e0, (l1 - l0).norm() / l0.norm(), (h1 - h0).norm() / h0.norm());
+        println!("{rate} Hz: relative drift over 10 s: energy {:.2e}, linear momentum {:.2e}, angular momentum {:.2e}", d.0, d.1, d.2);
+        drift.push(d);
+    }
+    let (energy, linear, _) = drift[0];
+    assert!(energy < 1e-6 && linear < 1e-6, "default 1 kHz: energy {energy:e}, linear momentum {linear:e}");
+    // Angular momentum about the inertial origin converges as H²: 1e-6 is reached at 4 kHz.
+    assert!(
+        drift[1].2 < drift[0].2 / 2.0 && drift[2].2 < drift[1].2 / 2.0,
+        "angular momentum drift must fall with H"
+    );
+    assert!(drift[2].2 < 1e-6, "4 kHz: angular momentum drift {:e}", drift[2].2);
+}
+
+#[test]
+fn trim_is_held_for_a_minute() {
+    let model = gtm(5);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let mut m = MultiRate::new(&model, &t.state, &t.controls, &env, MultiRateOptions::default()).unwrap();
+    let (mut worst_theta, mut worst_h) = (0.0_f64, 0.0_f64);
+    for _ in 0..60_000 {
+        m.step(&model, &t.controls, &env).unwrap();
+        worst_theta = worst_theta.max((m.state()[4] - t.theta_rad).abs());
+        worst_h = worst_h.max((m.state()[2] - t.state[2]).abs());
+    }
+    println!("60 s at trim: max |dtheta| = {worst_theta:.2e} rad, max |dh| = {worst_h:.3e} m");
+    assert!(worst_theta < 1e-4 && worst_h < 0.1, "theta {worst_theta:e} rad, h {worst_h:e} m");
+}
+
+/// Exact zero-order-hold discretization of the linear model: [Φ Γ] = exp([A B; 0 0] h).
+fn discretize(a: &DMatrix<f64>, b: &DMatrix<f64>, h: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut augmented = DMatrix::zeros(n + m, n + m);
+    augmented.view_mut((0, 0), (n, n)).copy_from(&(a * h));
+    augmented.view_mut((0, n), (n, m)).copy_from(&(b * h));
+    let e = augmented.exp();
+    (e.view((0, 0), (n, n)).into_owned(), e.view((0, n), (n, m)).into_owned())
+}
+
+/// Centred moving average over `window` samples (shorter at the ends).
+fn moving_average(x: &[f64], window: usize) -> Vec<f64> {
+    (0..x.len())
+        .map(|i| {
+            let (lo, hi) = (i.saturating_sub(window / 2), (i + window / 2 + 1).min(x.len()));
+            x[lo..hi].iter().sum::<f64>() / (hi - lo) as f64
+        })
+        .collect()
+}
+
+#[test]
+fn elevator_doublet_follows_the_linear_model() {
+    let model = gtm(5);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let lin = linearize(&model, &t.state, &t.controls, &env, 1e-6).unwrap();
+    let h = 1e-3;
+    let (phi, gamma) = discretize(&lin.a, &lin.b, h);
+    let states = fly_multirate(&model, &t.state, &t.controls, &env, MultiRateOptions::default(), 10.0, |s| {
+        doublet(&t.controls, s)
+    });
+    let layout = StateLayout::of(&model);
+    let channels = [
+        ("theta [rad]", StateLayout::EULER + 1),
+        ("w [m/s]", layout.linear_velocity() + 2),
+        ("altitude [m]", StateLayout::POSITION + 2),
+        ("q [rad/s]", layout.angular_velocity() + 1),
+    ];
+    let mut dx = DVector::zeros(t.state.len());
+    let mut nonlinear = vec![Vec::new(); channels.len()];
+    let mut linear = vec![Vec::new(); channels.len()];
+    for (k, x) in states.iter().enumerate().skip(1) {
+        let u = doublet(&t.controls, (k - 1) as f64 * h);
+        let du = DVector::from_iterator(4, (0..4).map(|i| u.to_array()[i] - t.controls.to_array()[i]));
+        dx = &phi * &dx + &gamma * du;
+        for (j, (_, i)) in channels.iter().enumerate() {
+            nonlinear[j].push(x[*i] - t.state[*i]);
+            linear[j].push(dx[*i]);
+        }
+    }
+    let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+    let peak = |a: &[f64]| a.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    for (j, (name, _)) in channels.iter().enumerate() {
+        let (e, p) = (worst(&nonlinear[j], &linear[j]), peak(&linear[j]));
+        println!(
+            "{name:>14}: peak {p:.4e}, largest deviation from the linear model {e:.4e} ({:.2} %)",
+            100.0 * e / p
+        );
+        if j < 3 {
+            assert!(e < 0.02 * p, "{name}: {e} of a peak {p}");
+        }
+    }
+    // The body-axis pitch rate at the aft fuselage also carries the ringing of the stiff modes
+    // the doublet's steps excite (up to 2 kHz at n = 5); its rigid-body content, averaged over
+    // 50 ms, is what the 2 % applies to.
+    let (q_nl, q_lin) = (moving_average(&nonlinear[3], 50), moving_average(&linear[3], 50));
+    let (e, p) = (worst(&q_nl, &q_lin), peak(&q_lin));
+    println!("q, 50 ms average: peak {p:.4e}, largest deviation {e:.4e} ({:.2} %)", 100.0 * e / p);
+    assert!(e < 0.02 * p, "averaged q: {e} of a peak {p}");
+}
+
+#[test]
+fn multirate_converges_to_the_reference() {
+    let model = gtm(2);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let duration: f64 = 2.0;
+    let h_ref: f64 = 2.5e-5;
+    let mut reference = t.state.clone();
+    let mut rk4 = Rk4::new(&model);
+    for k in 0..(duration / h_ref).round() as usize {
+        let time = k as f64 * h_ref;
+        // The same zero-order hold as the multi-rate runs (all switch times are on both grids).
+        rk4.step(&model, &mut reference, &doublet(&t.controls, time), &env, time, h_ref).unwrap();
+    }
+    let layout = StateLayout::of(&model);
+    println!("error at t = {duration} s against RK4 at h = {h_ref} s (n = 2)");
+    println!("{:>9} {:>3} {:>12} {:>12}", "rate [Hz]", "r", "|dtheta|", "max |dq_e|");
+    let mut table = Vec::new();
+    for rate in [1000.0, 2000.0] {
+        for r in [1, 2, 4, 8] {
+            let options = MultiRateOptions { coupling_rate_hz: rate, elastic_substeps: r };
+            let x = fly_multirate(&model, &t.state, &t.controls, &env, options, duration, |s| {
+                doublet(&t.controls, s)
+            })
+            .pop()
+            .unwrap();
+            let theta = (x[4] - reference[4]).abs();
+            let elastic = (x.rows(StateLayout::ELASTIC, layout.n_e)
+                - reference.rows(StateLayout::ELASTIC, layout.n_e))
+            .amax();
+            println!("{rate:>9} {r:>3} {theta:>12.3e} {elastic:>12.3e}");
+            table.push((rate, r, theta, elastic));
+        }
+    }
+    let at = |rate: f64, r: usize| table.iter().find(|e| e.0 == rate && e.1 == r).copied().unwrap();
+    // The elastic coordinates converge monotonically in both r and the coupling rate.
+    for r in [1, 2, 4, 8] {
+        assert!(at(2000.0, r).3 < at(1000.0, r).3, "r = {r}: no gain from 1 to 2 kHz");
+    }
+    for rate in [1000.0, 2000.0] {
+        for (r0, r1) in [(1, 2), (2, 4), (4, 8)] {
+            assert!(at(rate, r1).3 < at(rate, r0).3, "{rate} Hz: no gain from r = {r0} to {r1}");
+        }
+    }
+    // The attitude error is already small and falls overall.
+    assert!(at(2000.0, 8).2 < at(1000.0, 1).2 / 5.0, "theta: no convergence");
+    assert!(table.iter().all(|e| e.2 < 1e-6), "theta errors above 1e-6 rad");
+}
+
+#[test]
+fn full_and_reduced_models_agree_on_the_rigid_body_doublet() {
+    let full = gtm(5);
+    let reduced = full.reduced(2).unwrap();
+    let env = Environment::default();
+    let mut histories = Vec::new();
+    for model in [&full, &reduced] {
+        let t = trimmed(model);
+        let states =
+            fly_multirate(model, &t.state, &t.controls, &env, MultiRateOptions::default(), 10.0, |s| {
+                doublet(&t.controls, s)
+            });
+        histories.push(states.iter().map(|x| (x[4] - t.theta_rad, -(x[2] - t.state[2]))).collect::<Vec<_>>());
+    }
+    let peak_theta = histories[0].iter().map(|s| s.0.abs()).fold(0.0, f64::max);
+    let peak_h = histories[0].iter().map(|s| s.1.abs()).fold(0.0, f64::max);
+    let diff_theta =
+        histories[0].iter().zip(&histories[1]).map(|(a, b)| (a.0 - b.0).abs()).fold(0.0, f64::max);
+    let diff_h = histories[0].iter().zip(&histories[1]).map(|(a, b)| (a.1 - b.1).abs()).fold(0.0, f64::max);
+    println!(
+        "full n=5 vs reduced m=2: dtheta {:.2} % of its peak {peak_theta:.3e} rad, dh {:.2} % of its peak {peak_h:.3} m",
+        100.0 * diff_theta / peak_theta,
+        100.0 * diff_h / peak_h
+    );
+    assert!(diff_theta < 0.05 * peak_theta, "pitch attitude differs by {diff_theta} (peak {peak_theta})");
+    assert!(diff_h < 0.05 * peak_h, "altitude differs by {diff_h} (peak {peak_h})");
+}
+
+#[test]
+fn multirate_runs_are_bit_identical() {
+    let model = gtm(3);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let run = || {
+        fly_multirate(&model, &t.state, &t.controls, &env, MultiRateOptions::default(), 1.5, |s| {
+            doublet(&t.controls, s)
+        })
+    };
+    let (a, b) = (run(), run());
+    assert!(a.iter().zip(&b).all(|(x, y)| x.iter().zip(y.iter()).all(|(p, q)| p.to_bits() == q.to_bits())));
+}
+
+#[test]
+fn adaptive_reference_agrees_with_rk4() {
+    let model = gtm(1);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let mut a = t.state.clone();
+    let mut b = t.state.clone();
+    let mut rk4 = Rk4::new(&model);
+    let mut dp = DormandPrince::new(&model, Tolerances { relative: 1e-10, absolute: 1e-11 });
+    let h = 1e-3;
+    for k in 0..2000 {
+        let time = k as f64 * h;
+        let u = doublet(&t.controls, time);
+        for j in 0..10 {
+            rk4.step(&model, &mut a, &u, &env, time + j as f64 * h / 10.0, h / 10.0).unwrap();
+        }
+        dp.advance(&model, &mut b, &u, &env, time, time + h).unwrap();
+    }
+    let diff = (&a - &b).rows(0, 6).amax();
+    assert!(diff < 1e-7, "RK4 and Dormand–Prince differ by {diff}");
+    assert!(dp.stats.accepted > 0);
+}
+
+#[test]
+fn multirate_refuses_bad_options() {
+    let model = gtm(1);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    for options in [
+        MultiRateOptions { coupling_rate_hz: 0.0, ..MultiRateOptions::default() },
+        MultiRateOptions { elastic_substeps: 0, ..MultiRateOptions::default() },
+    ] {
+        assert!(MultiRate::new(&model, &t.state, &t.controls, &env, options).is_err());
+    }
+}
