@@ -15,23 +15,31 @@
 //!
 //! 1. the main thread evaluates b once at (t_k, x_k) through [`force_balance`] (ΔM V̇ uses
 //!    the modal accelerations of the previous step) and forms G_k;
-//! 2. it hands G_e,k, G_e,k−1 and the dynamic pressure to the elastic thread, which advances
+//! 2. it hands G_e,k and the dynamic pressure to the elastic thread, which advances
 //!    (η, η̇) over r sub-steps h = H/r: each mode's oscillator η̈ + ω² η = F(t) is integrated
-//!    exactly for a forcing linear in time (no stability limit, no numerical dissipation:
+//!    exactly for a forcing quadratic in time (no stability limit, no numerical dissipation:
 //!    ω·h may exceed 2.83, and the energy of an undamped mode is kept); the forcing is the
 //!    aeroelastic feedback of the elastic motion itself, q̄ J_η η + (q̄/U) J_η̇ η̇, re-evaluated
 //!    at every sub-step (the modal aerodynamic stiffness and damping J_η, J_η̇ per unit q̄ are
-//!    computed once at the start), plus the rest of G_e, extrapolated linearly from the last
-//!    two macro steps;
-//! 3. meanwhile the main thread advances s_r, R and Θ by second-order Adams–Bashforth over
-//!    the macro step (Euler on the first);
+//!    computed once at the start), plus the rest of G_e, extrapolated quadratically from the
+//!    last three macro steps;
+//! 3. meanwhile the main thread advances s_r, R and Θ by fourth-order Adams–Bashforth over
+//!    the macro step, on the part of ṡ_r that does not move with the elastic motion; the
+//!    elastic thread integrates the rest (the rigid rows of the aeroelastic feedback) over its
+//!    sub-steps and returns it as an impulse;
 //! 4. the two meet at the step boundary: one exchange per macro step, through a pair of
 //!    single-slot channels that pass preallocated buffers back and forth (no allocation in
 //!    the loop). The order of operations is fixed, so a run is deterministic: the same inputs
 //!    give bit-identical states.
 //!
-//! The scheme converges to the single-rate reference as H → 0 and r → ∞ (the coupling error
-//! is O(H²) in the held forcing and O(h) in the sub-step feedback).
+//! Control inputs are held over a macro step (zero-order hold); when they change, the
+//! multistep histories are moved to the new controls with the control effectiveness Φᵀ ∂b/∂u
+//! computed at the start, so a step input costs no order. Before the first step the histories
+//! are filled from x₀ − j H ẋ₀ (j = 1, 2).
+//!
+//! The scheme converges to the single-rate reference as H → 0 and r → ∞ (measured in
+//! `tests/simulation_checks.rs`; O(H²) for smooth inputs). The stiffest retained mode's ω·h is
+//! reported by [`MultiRate::stiffest_omega_h`].
 
 use std::fmt;
 use std::thread::JoinHandle;
@@ -167,12 +175,15 @@ struct ElasticJob {
 struct ElasticOscillators {
     macro_step: f64,
     substeps: usize,
-    /// Per mode: cos ωh, sin ωh / ω, ω sin ωh, (1 − cos ωh)/ω², (h − sin ωh/ω)/ω².
+    /// Per mode: cos ωh, sin ωh / ω, ω sin ωh, (1 − cos ωh)/ω², (h − sin ωh/ω)/ω² (the
+    /// exact responses over a sub-step to a forcing constant and linear in time).
     cos: DVector<f64>,
     sin_over_omega: DVector<f64>,
     omega_sin: DVector<f64>,
     one_minus_cos_over_omega2: DVector<f64>,
     ramp: DVector<f64>,
+    /// (h² − 2(1 − cos ωh)/ω²)/ω²: the response to a forcing growing as τ².
+    quadratic: DVector<f64>,
     /// ∂G/∂η per unit q̄, ∂G/∂η̇ per unit q̄/U (N × N_e: rigid rows, then elastic rows).
     stiffness_feedback: DMatrix<f64>,
     damping_feedback: DMatrix<f64>,
@@ -196,6 +207,7 @@ impl ElasticOscillators {
             omega_sin: DVector::zeros(n),
             one_minus_cos_over_omega2: DVector::zeros(n),
             ramp: DVector::zeros(n),
+            quadratic: DVector::zeros(n),
             stiffness_feedback,
             damping_feedback,
         };
@@ -207,6 +219,7 @@ impl ElasticOscillators {
             o.omega_sin[k] = w * s;
             o.one_minus_cos_over_omega2[k] = (1.0 - c) / (w * w);
             o.ramp[k] = (h - s / w) / (w * w);
+            o.quadratic[k] = (h * h - 2.0 * (1.0 - c) / (w * w)) / (w * w);
         }
         o
     }
@@ -221,45 +234,53 @@ impl ElasticOscillators {
     ///
     /// The forcing is split into its aeroelastic feedback on the elastic motion itself, which
     /// is re-evaluated at every sub-step, and the rest, G̃ = G_e − feedback(η_k, η̇_k), which is
-    /// extrapolated linearly from the last two macro steps. The rigid rows of the feedback are
+    /// extrapolated quadratically from the last three macro steps. The rigid rows of the feedback are
     /// integrated over the sub-steps too and handed back as an impulse.
     fn advance(&self, job: &mut ElasticJob, work: &mut ElasticWork) {
-        let h = self.macro_step / self.substeps as f64;
-        let n_e = job.eta.len();
+        let (big_h, n_e) = (self.macro_step, job.eta.len());
+        let h = big_h / self.substeps as f64;
         self.feedback(job, &job.eta, &job.eta_dot, &mut work.feedback);
         work.rest.copy_from(&job.forcing);
         work.rest -= work.feedback.rows(6, n_e);
         if job.prime {
-            work.previous_rest.copy_from(&work.rest);
-            work.has_history = true;
+            work.remember_rest();
             return;
         }
-        if work.has_history {
-            work.previous_rest += &job.history_shift;
-            work.slope.copy_from(&work.rest);
-            work.slope -= &work.previous_rest;
-            work.slope /= self.macro_step;
-        } else {
-            work.slope.fill(0.0);
+        for previous in [&mut work.previous_rest, &mut work.previous_rest2] {
+            *previous += &job.history_shift;
         }
-        work.previous_rest.copy_from(&work.rest);
-        work.has_history = true;
+        // G̃(t_k + τ) ≈ G̃_k + a τ + b τ², extrapolated through the last two or three steps.
+        for k in 0..n_e {
+            let (g0, g1, g2) = (work.rest[k], work.previous_rest[k], work.previous_rest2[k]);
+            (work.slope[k], work.curvature[k]) = match work.history {
+                0 => (0.0, 0.0),
+                1 => ((g0 - g1) / big_h, 0.0),
+                _ => {
+                    ((3.0 * g0 - 4.0 * g1 + g2) / (2.0 * big_h), (g0 - 2.0 * g1 + g2) / (2.0 * big_h * big_h))
+                }
+            };
+        }
+        work.remember_rest();
         job.rigid_impulse.fill(0.0);
         for j in 0..self.substeps {
             let tau = j as f64 * h;
             // work.feedback holds the feedback at this sub-step's start.
             job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
             for k in 0..n_e {
-                let start = work.rest[k] + work.slope[k] * tau + work.feedback[6 + k];
+                let (a, b) = (work.slope[k], work.curvature[k]);
+                let f0 = work.rest[k] + (a + b * tau) * tau + work.feedback[6 + k];
+                let f1 = a + 2.0 * b * tau;
                 let (eta, rate) = (job.eta[k], job.eta_dot[k]);
                 job.eta[k] = self.cos[k] * eta
                     + self.sin_over_omega[k] * rate
-                    + self.one_minus_cos_over_omega2[k] * start
-                    + self.ramp[k] * work.slope[k];
+                    + self.one_minus_cos_over_omega2[k] * f0
+                    + self.ramp[k] * f1
+                    + self.quadratic[k] * b;
                 job.eta_dot[k] = -self.omega_sin[k] * eta
                     + self.cos[k] * rate
-                    + self.sin_over_omega[k] * start
-                    + self.one_minus_cos_over_omega2[k] * work.slope[k];
+                    + self.sin_over_omega[k] * f0
+                    + self.one_minus_cos_over_omega2[k] * f1
+                    + 2.0 * self.ramp[k] * b;
             }
             self.feedback(job, &job.eta, &job.eta_dot, &mut work.feedback);
             job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
@@ -271,8 +292,11 @@ impl ElasticOscillators {
 struct ElasticWork {
     rest: DVector<f64>,
     previous_rest: DVector<f64>,
-    has_history: bool,
+    previous_rest2: DVector<f64>,
+    /// How many previous steps the history holds (0, 1 or 2).
+    history: usize,
     slope: DVector<f64>,
+    curvature: DVector<f64>,
     feedback: DVector<f64>,
 }
 
@@ -281,10 +305,19 @@ impl ElasticWork {
         ElasticWork {
             rest: DVector::zeros(n),
             previous_rest: DVector::zeros(n),
-            has_history: false,
+            previous_rest2: DVector::zeros(n),
+            history: 0,
             slope: DVector::zeros(n),
+            curvature: DVector::zeros(n),
             feedback: DVector::zeros(6 + n),
         }
+    }
+
+    /// Pushes the current G̃ into the history.
+    fn remember_rest(&mut self) {
+        std::mem::swap(&mut self.previous_rest, &mut self.previous_rest2);
+        self.previous_rest.copy_from(&self.rest);
+        self.history = (self.history + 1).min(2);
     }
 }
 
@@ -456,39 +489,24 @@ impl MultiRate {
             .try_inverse()
             .ok_or(MultiRateError::Modal(ModalError::MassNotPositiveDefinite))?;
         let mut history = [None, None, None];
-        for j in [1usize, 2] {
+        for j in [2usize, 1] {
             let back = -(j as f64) * self.macro_step;
             self.x = &x0 + &x_dot * back;
             let t = back;
             let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, t);
-            force_balance(model, &self.x, u0, env, t, &mut self.scratch)?;
-            self.balance.copy_from(self.scratch.balance());
-            subtract_mass_change(
-                self.scratch.mass_matrix(),
-                model.structure.mass.m0(),
-                &self.velocity_rate,
-                &mut self.balance,
-            );
-            self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
+            let pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
             let eta = &d_inverse * self.x.rows(StateLayout::ELASTIC, n_e);
             let eta_dot =
                 (self.frame.phi_t_m0.rows(6, n_e) * self.x.rows(self.layout.velocity(), n)).into_owned();
-            for k in 0..n_e {
-                self.modal[6 + k] += self.frame.omega_squared[k] * eta[k];
-            }
-            let pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
-            let mut rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
-            rest.gemv(-dynamic_pressure, &self.rigid_feedback.0, &eta, 1.0);
-            rest.gemv(-pressure_over_speed, &self.rigid_feedback.1, &eta_dot, 1.0);
+            self.modal_forcing(model, u0, env, t, &eta)?;
+            let rest = self.rigid_rest(dynamic_pressure, pressure_over_speed, &eta, &eta_dot);
             let rigid = RigidState::of(&self.layout, &self.x);
             history[j - 1] = Some(RigidRates {
                 momentum: rest,
                 position: rigid.direction_cosines().transpose() * rigid.v,
                 euler: euler_rates(rigid.euler.x, rigid.euler.y, &rigid.omega),
             });
-            if j == 1 {
-                self.prime_elastic_history(eta, eta_dot, dynamic_pressure, pressure_over_speed)?;
-            }
+            self.prime_elastic_history(eta, eta_dot, dynamic_pressure, pressure_over_speed)?;
         }
         self.rigid_history = history;
         self.x = x0;
@@ -566,27 +584,12 @@ impl MultiRate {
         let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, self.time);
         let mut job = self.job.take().ok_or(MultiRateError::ElasticThread)?;
         self.shift_history_to(u, dynamic_pressure, &mut job.history_shift);
-        force_balance(model, &self.x, u, env, self.time, &mut self.scratch)?;
-        // b − ΔM V̇ with V̇ from the previous step's modal accelerations (moved to the new controls).
-        self.balance.copy_from(self.scratch.balance());
-        subtract_mass_change(
-            self.scratch.mass_matrix(),
-            model.structure.mass.m0(),
-            &self.velocity_rate,
-            &mut self.balance,
-        );
-        self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
-        for k in 0..n_e {
-            self.modal[6 + k] += self.frame.omega_squared[k] * job.eta[k];
-        }
+        self.modal_forcing(model, u, env, self.time, &job.eta)?;
         job.forcing.copy_from(&self.modal.rows(6, n_e));
         job.dynamic_pressure = dynamic_pressure;
         job.pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
-        // The rigid forcing's part that moves with the elastic motion is integrated by the
-        // elastic thread; Adams–Bashforth gets the rest.
-        let mut rigid_rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
-        rigid_rest.gemv(-job.dynamic_pressure, &self.rigid_feedback.0, &job.eta, 1.0);
-        rigid_rest.gemv(-job.pressure_over_speed, &self.rigid_feedback.1, &job.eta_dot, 1.0);
+        let rigid_rest =
+            self.rigid_rest(job.dynamic_pressure, job.pressure_over_speed, &job.eta, &job.eta_dot);
         // Modal accelerations at t_k, for ΔM V̇ of the next step.
         self.modal_acceleration.copy_from(&self.modal);
         for k in 0..n_e {
@@ -607,6 +610,42 @@ impl MultiRate {
         self.steps += 1;
         self.assemble_state();
         Ok(())
+    }
+
+    /// G = Φᵀ (b − ΔM V̇) + [0; Ω² η] at the current `self.x` (elastic coordinates `eta`), into
+    /// `self.modal`; ΔM V̇ uses the previous step's V̇ (moved to the new controls).
+    fn modal_forcing(
+        &mut self,
+        model: &Model,
+        u: &Controls,
+        env: &Environment,
+        t: f64,
+        eta: &DVector<f64>,
+    ) -> Result<(), MultiRateError> {
+        force_balance(model, &self.x, u, env, t, &mut self.scratch)?;
+        self.balance.copy_from(self.scratch.balance());
+        let (m, m0) = (self.scratch.mass_matrix(), model.structure.mass.m0());
+        subtract_mass_change(m, m0, &self.velocity_rate, &mut self.balance);
+        self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
+        for k in 0..eta.len() {
+            self.modal[6 + k] += self.frame.omega_squared[k] * eta[k];
+        }
+        Ok(())
+    }
+
+    /// The part of ṡ_r that does not move with the elastic motion: G_r minus the rigid rows of
+    /// the aeroelastic feedback at (η, η̇), which the elastic thread integrates instead.
+    fn rigid_rest(
+        &self,
+        dynamic_pressure: f64,
+        pressure_over_speed: f64,
+        eta: &DVector<f64>,
+        eta_dot: &DVector<f64>,
+    ) -> Vector6<f64> {
+        let mut rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
+        rest.gemv(-dynamic_pressure, &self.rigid_feedback.0, eta, 1.0);
+        rest.gemv(-pressure_over_speed, &self.rigid_feedback.1, eta_dot, 1.0);
+        rest
     }
 
     /// When the controls change between steps (a zero-order-hold input), the forcing history of

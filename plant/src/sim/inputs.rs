@@ -207,6 +207,8 @@ pub struct Turbulence {
     amplitudes: Vec<[f64; 3]>,
     /// Phases, rad.
     phases: Vec<[f64; 3]>,
+    /// The field sampled along X for fast look-up: (first X, spacing, samples).
+    table: Option<(f64, f64, Vec<Vector3<f64>>)>,
 }
 
 impl Turbulence {
@@ -216,7 +218,8 @@ impl Turbulence {
         let (k_min, k_max) = (TAU / (50.0 * length_m), TAU / 2.0);
         let ratio = (k_max / k_min).powf(1.0 / components as f64);
         let mut rng = SplitMix64(seed);
-        let mut t = Turbulence { wavenumbers: Vec::new(), amplitudes: Vec::new(), phases: Vec::new() };
+        let mut t =
+            Turbulence { wavenumbers: Vec::new(), amplitudes: Vec::new(), phases: Vec::new(), table: None };
         for i in 0..components {
             let (lo, hi) = (k_min * ratio.powi(i as i32), k_min * ratio.powi(i as i32 + 1));
             let k = (lo * hi).sqrt();
@@ -234,7 +237,29 @@ impl Turbulence {
         t
     }
 
+    /// Samples the field every `spacing_m` over [x_min, x_max] (linear interpolation between
+    /// samples afterwards; outside the range the sum is evaluated directly). The shortest
+    /// wavelength is 2 m, so a 0.1 m spacing keeps the interpolation error near 1 % there.
+    pub fn tabulate(mut self, x_min: f64, x_max: f64, spacing_m: f64) -> Self {
+        let count = ((x_max - x_min) / spacing_m).ceil().max(1.0) as usize + 1;
+        let samples = (0..count).map(|i| self.sum(x_min + i as f64 * spacing_m)).collect();
+        self.table = Some((x_min, spacing_m, samples));
+        self
+    }
+
     fn velocity(&self, x: f64) -> Vector3<f64> {
+        if let Some((x0, dx, samples)) = &self.table {
+            let s = (x - x0) / dx;
+            if s >= 0.0 && s < (samples.len() - 1) as f64 {
+                let i = s.floor() as usize;
+                let f = s - i as f64;
+                return samples[i] * (1.0 - f) + samples[i + 1] * f;
+            }
+        }
+        self.sum(x)
+    }
+
+    fn sum(&self, x: f64) -> Vector3<f64> {
         let mut w = Vector3::zeros();
         for ((k, a), p) in self.wavenumbers.iter().zip(&self.amplitudes).zip(&self.phases) {
             for axis in 0..3 {
@@ -341,5 +366,9 @@ mod tests {
             assert!((var.sqrt() - 2.0).abs() < 0.3, "axis {axis}: sigma {}", var.sqrt());
         }
         assert_eq!(t, Turbulence::von_karman(2.0, 500.0, 200, 7));
+        let table = t.clone().tabulate(-100.0, 5000.0, 0.1);
+        for x in [-100.0, 12.34, 2500.05, 4999.9, 6000.0] {
+            assert!((table.velocity(x) - t.velocity(x)).norm() < 0.02 * 2.0, "x = {x}");
+        }
     }
 }

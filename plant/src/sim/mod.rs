@@ -114,8 +114,14 @@ fn scenario_wind(s: &Scenario, trim: &Trim, model: &Model) -> ScenarioWind {
             },
         }
     });
-    let turbulence =
-        s.turbulence.map(|t| Turbulence::von_karman(t.intensity_m_s, t.length_scale_m, t.components, t.seed));
+    // The aircraft covers about V·T along X; tabulate that stretch with margins, at 0.1 m or
+    // coarser so that the table stays under a million samples.
+    let (start, end) = (-200.0, 1.5 * trim.airspeed_m_s * s.duration_s + 200.0);
+    let spacing = ((end - start) / 1e6).max(0.1);
+    let turbulence = s.turbulence.map(|t| {
+        Turbulence::von_karman(t.intensity_m_s, t.length_scale_m, t.components, t.seed)
+            .tabulate(start, end, spacing)
+    });
     ScenarioWind { gust, turbulence }
 }
 
