@@ -324,7 +324,7 @@ impl ElasticWork {
 /// Polls before blocking: a parked thread takes tens of microseconds to wake on this class of
 /// machine, longer than a macro step's work, so each side polls for a bounded time first —
 /// spinning briefly, then yielding, so that an oversubscribed machine still makes progress.
-const SPIN_POLLS: u32 = 200;
+const SPIN_POLLS: u32 = 2_000;
 const YIELD_POLLS: u32 = 2_000;
 
 fn receive_spinning<T>(rx: &Receiver<T>) -> Result<T, crossbeam_channel::RecvError> {
