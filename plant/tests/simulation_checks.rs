@@ -52,18 +52,21 @@ fn fly_multirate(
     states
 }
 
-/// Energy, inertial linear momentum and angular momentum about the inertial origin.
-fn invariants(model: &Model, x: &DVector<f64>) -> (f64, Vector3<f64>, Vector3<f64>) {
+/// Energy, inertial linear momentum, and angular momentum about the inertial origin and about
+/// the centre of mass (both conserved in vacuum).
+fn invariants(model: &Model, x: &DVector<f64>) -> (f64, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
     let layout = StateLayout::of(model);
     let q = x.rows(StateLayout::ELASTIC, layout.n_e).into_owned();
     let v = x.rows(layout.velocity(), layout.n_dof()).into_owned();
-    let p = model.structure.mass.eval(&q) * &v;
+    let mass = &model.structure.mass;
+    let p = mass.eval(&q) * &v;
     let energy = 0.5 * v.dot(&p) + 0.5 * q.dot(&(&model.structure.stiffness * &q));
     let c = direction_cosines(x[3], x[4], x[5]);
     let linear = c.transpose() * p.fixed_rows::<3>(0);
     let r = x.fixed_rows::<3>(0).into_owned();
-    let angular = r.cross(&linear) + c.transpose() * p.fixed_rows::<3>(3);
-    (energy, linear, angular)
+    let about_origin = r.cross(&linear) + c.transpose() * p.fixed_rows::<3>(3);
+    let cg = r + c.transpose() * (mass.first_moment(&q) / mass.total_mass());
+    (energy, linear, about_origin, about_origin - cg.cross(&linear))
 }
 
 #[test]
@@ -80,24 +83,28 @@ fn energy_and_momentum_are_conserved_in_vacuum() {
     }
     let env = Environment::vacuum();
     let mut drift = Vec::new();
-    for rate in [1000.0, 2000.0, 4000.0] {
+    for rate in [1000.0, 2000.0] {
         let options = MultiRateOptions { coupling_rate_hz: rate, ..MultiRateOptions::default() };
         let states =
             fly_multirate(&model, &x0, &Controls::default(), &env, options, 10.0, |_| Controls::default());
-        let (e0, l0, h0) = invariants(&model, &states[0]);
-        let (e1, l1, h1) = invariants(&model, states.last().unwrap());
-        let d = ((e1 - e0).abs() / e0, (l1 - l0).norm() / l0.norm(), (h1 - h0).norm() / h0.norm());
-        println!("{rate} Hz: relative drift over 10 s: energy {:.2e}, linear momentum {:.2e}, angular momentum {:.2e}", d.0, d.1, d.2);
+        let (e0, l0, h0, g0) = invariants(&model, &states[0]);
+        let (e1, l1, h1, g1) = invariants(&model, states.last().unwrap());
+        let d = [
+            (e1 - e0).abs() / e0,
+            (l1 - l0).norm() / l0.norm(),
+            (g1 - g0).norm() / g0.norm(),
+            (h1 - h0).norm() / h0.norm(),
+        ];
+        println!(
+            "{rate} Hz, 10 s: energy {:.2e}, linear momentum {:.2e}, angular momentum about the CG {:.2e} (about the inertial origin {:.2e})",
+            d[0], d[1], d[2], d[3]
+        );
         drift.push(d);
     }
-    let (energy, linear, _) = drift[0];
-    assert!(energy < 1e-6 && linear < 1e-6, "default 1 kHz: energy {energy:e}, linear momentum {linear:e}");
-    // Angular momentum about the inertial origin converges as H²: 1e-6 is reached at 4 kHz.
-    assert!(
-        drift[1].2 < drift[0].2 / 2.0 && drift[2].2 < drift[1].2 / 2.0,
-        "angular momentum drift must fall with H"
-    );
-    assert!(drift[2].2 < 1e-6, "4 kHz: angular momentum drift {:e}", drift[2].2);
+    let [energy, linear, angular, _] = drift[0];
+    assert!(energy < 1e-6 && linear < 1e-6 && angular < 1e-6, "default 1 kHz: {:?}", drift[0]);
+    // About a far-away point the position error of the CG enters through R × L; it converges.
+    assert!(drift[1][3] < drift[0][3] / 2.0, "angular momentum about the origin must converge with H");
 }
 
 #[test]

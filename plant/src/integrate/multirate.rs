@@ -623,10 +623,19 @@ impl MultiRate {
         eta: &DVector<f64>,
     ) -> Result<(), MultiRateError> {
         force_balance(model, &self.x, u, env, t, &mut self.scratch)?;
-        self.balance.copy_from(self.scratch.balance());
-        let (m, m0) = (self.scratch.mass_matrix(), model.structure.mass.m0());
-        subtract_mass_change(m, m0, &self.velocity_rate, &mut self.balance);
-        self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
+        // M₀ V̇ = b − ΔM V̇: one fixed-point pass from the previous step's V̇, then one more
+        // with the V̇ it gives (ΔM is of the order of the deformation, so the error left is
+        // of order ΔM² and does not lag).
+        for pass in 0..2 {
+            self.balance.copy_from(self.scratch.balance());
+            let (m, m0) = (self.scratch.mass_matrix(), model.structure.mass.m0());
+            subtract_mass_change(m, m0, &self.velocity_rate, &mut self.balance);
+            self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
+            if pass == 0 {
+                // ṡ = G − [0; Ω² η] with G = Φᵀ(b − ΔM V̇), and V̇ = Φ ṡ.
+                self.velocity_rate.gemv(1.0, &self.frame.phi, &self.modal, 0.0);
+            }
+        }
         for k in 0..eta.len() {
             self.modal[6 + k] += self.frame.omega_squared[k] * eta[k];
         }
