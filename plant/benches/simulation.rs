@@ -25,6 +25,12 @@ fn doublet(trim: &Controls, t: f64) -> Controls {
     Controls { elevator_rad: trim.elevator_rad + offset, ..*trim }
 }
 
+/// Median and best real-time factor of three runs (this VM's timing noise is large).
+fn spread(mut runs: Vec<f64>) -> (f64, f64) {
+    runs.sort_by(f64::total_cmp);
+    (runs[runs.len() / 2], runs[runs.len() - 1])
+}
+
 fn multirate_rtf(model: &Model) -> (f64, f64) {
     let t = trim_level_flight(model, &TrimRequest::default()).expect("trim");
     let env = Environment::default();
@@ -64,16 +70,18 @@ fn main() {
     let full = Model::build(data.clone(), ModelOptions::with_n(5)).expect("model");
     let reduced = full.reduced(2).expect("reduced");
     println!("real-time factor, {SIMULATED_S} s of an elevator doublet from trim (2 cores)");
+    println!("median (best) of three runs");
     println!(
-        "{:<16} {:>16} {:>10} {:>18} {:>10} {:>8}",
+        "{:<16} {:>20} {:>10} {:>15} {:>16} {:>8}",
         "model", "multirate RTF", "omega*h", "RK4 step [ms]", "RK4 RTF", "ratio"
     );
     for (name, model) in [("full n = 5", &full), ("reduced m = 2", &reduced)] {
-        let (rtf, omega_h) = multirate_rtf(model);
+        let omega_h = multirate_rtf(model).1;
+        let (rtf, best) = spread((0..3).map(|_| multirate_rtf(model).0).collect());
         let h = stable_rk4_step(model);
-        let reference = rk4_rtf(model, h);
+        let (reference, reference_best) = spread((0..3).map(|_| rk4_rtf(model, h)).collect());
         println!(
-            "{name:<16} {rtf:>16.1} {omega_h:>10.2} {:>18.4} {reference:>10.2} {:>7.0}x",
+            "{name:<16} {rtf:>12.1} ({best:>5.1}) {omega_h:>10.2} {:>15.4} {reference:>8.2} ({reference_best:>5.2}) {:>7.0}x",
             h * 1e3,
             rtf / reference
         );

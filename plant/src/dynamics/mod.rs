@@ -426,10 +426,14 @@ pub fn force_balance(
     let mut elastic = balance.rows_mut(6, n_e);
     elastic.copy_from(&scratch.kinetic_gradient);
     elastic += &loads.elastic;
-    elastic.gemv(-1.0, &model.structure.stiffness, &scratch.q, 1.0);
     if let Some(d) = &model.damping {
         elastic.gemv(-1.0, d, &scratch.q_dot, 1.0);
     }
+    model.structure.stiffness_sparse.gemv_add(
+        -1.0,
+        scratch.q.as_slice(),
+        &mut balance.as_mut_slice()[6..6 + n_e],
+    );
     *balance -= &scratch.rate_term;
     Ok(())
 }

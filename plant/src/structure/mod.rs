@@ -13,6 +13,7 @@ use kinematics::{BeamGeometry, ElasticLayout, PointJacobian, Skeleton};
 use mass::{MassMatrix, PointSet};
 use quadrature::{beam_rule, BeamRule, QuadratureOptions};
 use shape::ShapeFunctions;
+use sparse::SparseRows;
 
 /// The assembled structure: geometry, mass points, mass matrix parts and stiffness, in the
 /// model's elastic basis (the full Galerkin coordinates, or a reduced modal basis).
@@ -32,6 +33,9 @@ pub struct Structure {
     pub stiffness: DMatrix<f64>,
     /// K in the full Galerkin coordinates: block-diagonal by beam and displacement.
     pub stiffness_full: DMatrix<f64>,
+    /// `stiffness` with its zeros dropped (block-diagonal in the Galerkin basis), for K q_e
+    /// in the right-hand side.
+    pub stiffness_sparse: SparseRows,
 }
 
 impl Structure {
@@ -51,6 +55,7 @@ impl Structure {
         Structure {
             mass: MassMatrix::from_points(&mass_points),
             stiffness: stiffness_full.clone(),
+            stiffness_sparse: SparseRows::from_dense(&stiffness_full),
             stiffness_full,
             skeleton,
             basis: None,
@@ -80,6 +85,7 @@ impl Structure {
             rules: self.rules.clone(),
             mass: MassMatrix::from_points(&mass_points),
             mass_points,
+            stiffness_sparse: SparseRows::from_dense(&(d.transpose() * &self.stiffness * d)),
             stiffness: d.transpose() * &self.stiffness * d,
             stiffness_full: self.stiffness_full.clone(),
         }
