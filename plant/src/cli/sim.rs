@@ -7,7 +7,7 @@ use std::path::Path;
 use serde_json::json;
 
 use super::CliError;
-use crate::sim::scenario::Scenario;
+use crate::sim::scenario::{IntegratorKind, Scenario};
 use crate::sim::{prepare, run, Log, Summary};
 
 /// Runs the scenario file and writes its outputs into `out`; returns the printed summary.
@@ -96,10 +96,18 @@ fn summary_text(p: &crate::sim::Prepared, log: &Log, s: &Summary, out: &Path) ->
     let _ = writeln!(t, "scenario      {}", p.scenario.name);
     let _ =
         writeln!(t, "model         n = {}, {} elastic coordinates", p.model.options.n_shape, p.model.n_e());
+    let i = &p.scenario.integrator;
+    let detail = match i.kind {
+        IntegratorKind::Multirate => format!("{} elastic sub-steps", i.elastic_substeps),
+        IntegratorKind::Rk4 => format!("fixed step {} s", i.rk4_step_s),
+        IntegratorKind::Dopri5 => {
+            format!("adaptive, tolerances {} / {}", i.relative_tolerance, i.absolute_tolerance)
+        }
+    };
     let _ = writeln!(
         t,
-        "integrator    {} at {} Hz, {} elastic sub-steps",
-        s.integrator, p.scenario.integrator.coupling_rate_hz, p.scenario.integrator.elastic_substeps
+        "integrator    {} at {} Hz (controls held over each step), {detail}",
+        s.integrator, i.coupling_rate_hz
     );
     let _ = writeln!(
         t,
