@@ -101,7 +101,7 @@ fn summary_text(p: &crate::sim::Prepared, log: &Log, s: &Summary, out: &Path) ->
         IntegratorKind::Multirate => format!("{} elastic sub-steps", i.elastic_substeps),
         IntegratorKind::Rk4 => format!("fixed step {} s", i.rk4_step_s),
         IntegratorKind::Dopri5 => {
-            format!("adaptive, tolerances {} / {}", i.relative_tolerance, i.absolute_tolerance)
+            format!("adaptive, tolerances {:e} / {:e}", i.relative_tolerance, i.absolute_tolerance)
         }
     };
     let _ = writeln!(
