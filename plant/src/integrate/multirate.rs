@@ -13,8 +13,9 @@
 //! where G holds everything but the linear structural stiffness: aerodynamics, gravity, thrust,
 //! and the gyroscopic, centripetal and Coriolis terms. Each macro step H = 1/coupling rate:
 //!
-//! 1. the main thread evaluates b once at (t_k, x_k) through [`force_balance`] (ΔM V̇ uses
-//!    the modal accelerations of the previous step) and forms G_k;
+//! 1. G_k is at hand at the start of the step: it was evaluated during the previous step (or,
+//!    on the first, now) through [`force_balance`], with ΔM V̇ resolved by two fixed-point
+//!    passes;
 //! 2. it hands G_e,k and the dynamic pressure to the elastic thread, which advances
 //!    (η, η̇) over r sub-steps h = H/r: each mode's oscillator η̈ + ω² η = F(t) is integrated
 //!    exactly for a forcing quadratic in time (no stability limit, no numerical dissipation:
@@ -24,17 +25,23 @@
 //!    computed once at the start), plus the rest of G_e, extrapolated quadratically from the
 //!    last three macro steps;
 //! 3. meanwhile the main thread advances s_r, R and Θ by fourth-order Adams–Bashforth over
-//!    the macro step, on the part of ṡ_r that does not move with the elastic motion; the
-//!    elastic thread integrates the rest (the rigid rows of the aeroelastic feedback) over its
-//!    sub-steps and returns it as an impulse;
-//! 4. the two meet at the step boundary: one exchange per macro step, through a pair of
-//!    single-slot channels that pass preallocated buffers back and forth (no allocation in
-//!    the loop). The order of operations is fixed, so a run is deterministic: the same inputs
-//!    give bit-identical states.
+//!    the macro step, on the part of ṡ_r that does not move with the elastic motion (the
+//!    elastic thread integrates the rigid rows of the aeroelastic feedback over its sub-steps
+//!    and returns them as an impulse), predicts (η, η̇) at t_{k+1} by one exact oscillator step
+//!    under G_e extrapolated linearly, and evaluates G_{k+1} at that predicted state — the
+//!    expensive right-hand side overlaps the elastic thread's sub-steps;
+//! 4. the two meet at the step boundary (one exchange per macro step, through a pair of
+//!    single-slot channels that pass preallocated buffers back and forth: no allocation in the
+//!    loop), and G_{k+1} is corrected for the difference between the predicted and the
+//!    sub-stepped elastic state with the aeroelastic feedback matrices. The order of
+//!    operations is fixed, so a run is deterministic: the same inputs give bit-identical
+//!    states.
 //!
 //! Control inputs are held over a macro step (zero-order hold); when they change, the
-//! multistep histories are moved to the new controls with the control effectiveness Φᵀ ∂b/∂u
-//! computed at the start, so a step input costs no order. Before the first step the histories
+//! multistep histories, and G_k itself (evaluated during the previous step, with the controls
+//! then), are moved to the new controls with the control effectiveness Φᵀ ∂b/∂u computed at
+//! the start (lift is linear in the deflections; its weak dependence on the state is the error
+//! left), so a step input costs no order. Before the first step the histories
 //! are filled from x₀ − j H ẋ₀ (j = 1, 2).
 //!
 //! The scheme converges to the single-rate reference as H → 0 and r → ∞ (measured in
@@ -382,6 +389,17 @@ pub struct MultiRate {
     omega_max: f64,
     /// Φᵀ ∂b/∂u at the start (N × 4): surface columns per unit q̄, thrust column as is.
     control_effect: DMatrix<f64>,
+    /// The aeroelastic feedback matrices (N × N_e), for correcting the predicted forcing.
+    feedback_full: (DMatrix<f64>, DMatrix<f64>),
+    /// Per mode over one macro step: cos ωH, sin ωH / ω, ω sin ωH, (1 − cos ωH)/ω²,
+    /// (H − sin ωH/ω)/ω².
+    macro_propagator: Vec<[f64; 5]>,
+    /// G_e of the previous step (moved to the current controls), for the predictor's slope.
+    previous_elastic_forcing: Option<DVector<f64>>,
+    /// The predicted (η, η̇) at the end of the step in progress; then its error.
+    predicted: (DVector<f64>, DVector<f64>),
+    /// Whether `modal` holds G at the current state (evaluated during the last step).
+    forcing_ready: bool,
     /// The rigid rows of the aeroelastic feedback matrices (6 × N_e each).
     rigid_feedback: (DMatrix<f64>, DMatrix<f64>),
     previous_controls: Option<Controls>,
@@ -409,6 +427,16 @@ impl MultiRate {
         let omega_max = frame.omega_squared.iter().cloned().fold(0.0, f64::max).sqrt();
         let rigid_feedback =
             (stiffness_feedback.rows(0, 6).into_owned(), damping_feedback.rows(0, 6).into_owned());
+        let feedback_full = (stiffness_feedback.clone(), damping_feedback.clone());
+        let macro_propagator: Vec<[f64; 5]> = frame
+            .omega_squared
+            .iter()
+            .map(|w2| {
+                let w = w2.sqrt();
+                let (s, c) = (w * macro_step).sin_cos();
+                [c, s / w, w * s, (1.0 - c) / w2, (macro_step - s / w) / w2]
+            })
+            .collect();
         let oscillators = ElasticOscillators::new(
             &frame.omega_squared,
             macro_step,
@@ -465,6 +493,11 @@ impl MultiRate {
             frame,
             control_effect,
             rigid_feedback,
+            feedback_full,
+            macro_propagator,
+            previous_elastic_forcing: None,
+            predicted: (DVector::zeros(n_e), DVector::zeros(n_e)),
+            forcing_ready: false,
             previous_controls: None,
             control_change: DVector::zeros(n),
         };
@@ -582,34 +615,77 @@ impl MultiRate {
     pub fn step(&mut self, model: &Model, u: &Controls, env: &Environment) -> Result<(), MultiRateError> {
         let n_e = self.layout.n_e;
         let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, self.time);
+        let pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
         let mut job = self.job.take().ok_or(MultiRateError::ElasticThread)?;
-        self.shift_history_to(u, dynamic_pressure, &mut job.history_shift);
-        self.modal_forcing(model, u, env, self.time, &job.eta)?;
+        let changed = self.shift_history_to(u, dynamic_pressure, &mut job.history_shift);
+        if !self.forcing_ready {
+            self.modal_forcing(model, u, env, self.time, &job.eta)?;
+        } else if changed {
+            // G_k was evaluated, during the last step, with the controls held then.
+            self.modal += &self.control_change;
+        }
         job.forcing.copy_from(&self.modal.rows(6, n_e));
         job.dynamic_pressure = dynamic_pressure;
-        job.pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
-        let rigid_rest =
-            self.rigid_rest(job.dynamic_pressure, job.pressure_over_speed, &job.eta, &job.eta_dot);
+        job.pressure_over_speed = pressure_over_speed;
+        let rigid_rest = self.rigid_rest(dynamic_pressure, pressure_over_speed, &job.eta, &job.eta_dot);
+        let predicted_impulse = (self.modal.fixed_rows::<6>(0) - rigid_rest) * self.macro_step;
         // Modal accelerations at t_k, for ΔM V̇ of the next step.
         self.modal_acceleration.copy_from(&self.modal);
         for k in 0..n_e {
             self.modal_acceleration[6 + k] -= self.frame.omega_squared[k] * job.eta[k];
         }
+        self.predict_elastic(&job.eta, &job.eta_dot, changed);
         self.jobs
             .as_ref()
             .ok_or(MultiRateError::ElasticThread)?
             .send(job)
             .map_err(|_| MultiRateError::ElasticThread)?;
-        // While the elastic thread works: the rigid part, and V̇ for the next step's ΔM V̇.
+        // While the elastic thread works: the rigid part, and the forcing of the next step at a
+        // predicted elastic state (this step's forcing held over H), corrected with the
+        // aeroelastic feedback matrices once the sub-stepped result is back.
         self.advance_rigid(rigid_rest);
         self.velocity_rate.gemv(1.0, &self.frame.phi, &self.modal_acceleration, 0.0);
+        let (eta_p, eta_dot_p) =
+            (std::mem::take(&mut self.predicted.0), std::mem::take(&mut self.predicted.1));
+        self.assemble(&eta_p, &eta_dot_p, self.rigid_momentum + predicted_impulse);
+        let next = self.time + self.macro_step;
+        self.modal_forcing(model, u, env, next, &eta_p)?;
+        let (q_next, speed_next) = flight_pressure(&self.x, &self.layout, env, next);
         let job = receive_spinning(&self.results).map_err(|_| MultiRateError::ElasticThread)?;
         self.rigid_momentum += job.rigid_impulse.fixed_rows::<6>(0);
+        self.predicted = (eta_p, eta_dot_p);
+        self.predicted.0 -= &job.eta;
+        self.predicted.1 -= &job.eta_dot;
+        let over_speed = if speed_next > 0.0 { q_next / speed_next } else { 0.0 };
+        self.modal.gemv(-q_next, &self.feedback_full.0, &self.predicted.0, 1.0);
+        self.modal.gemv(-over_speed, &self.feedback_full.1, &self.predicted.1, 1.0);
+        self.assemble(&job.eta, &job.eta_dot, self.rigid_momentum);
         self.job = Some(job);
-        self.time += self.macro_step;
+        self.forcing_ready = true;
+        self.time = next;
         self.steps += 1;
-        self.assemble_state();
         Ok(())
+    }
+
+    /// (η, η̇) one macro step ahead under this step's forcing extrapolated linearly from the
+    /// last two steps: the predictor of the next step's evaluation (into `self.predicted`).
+    fn predict_elastic(&mut self, eta: &DVector<f64>, eta_dot: &DVector<f64>, changed: bool) {
+        let n_e = eta.len();
+        if let (Some(previous), true) = (&mut self.previous_elastic_forcing, changed) {
+            *previous += self.control_change.rows(6, n_e);
+        }
+        let (p, pd) = (&mut self.predicted.0, &mut self.predicted.1);
+        for (k, [c, s_w, w_s, omc, ramp]) in self.macro_propagator.iter().enumerate() {
+            let f = self.modal[6 + k];
+            let slope = self.previous_elastic_forcing.as_ref().map_or(0.0, |g| (f - g[k]) / self.macro_step);
+            p[k] = c * eta[k] + s_w * eta_dot[k] + omc * f + ramp * slope;
+            pd[k] = -w_s * eta[k] + c * eta_dot[k] + s_w * f + omc * slope;
+        }
+        let current = self.modal.rows(6, n_e);
+        match &mut self.previous_elastic_forcing {
+            Some(previous) => previous.copy_from(&current),
+            None => self.previous_elastic_forcing = Some(current.into_owned()),
+        }
     }
 
     /// G = Φᵀ (b − ΔM V̇) + [0; Ω² η] at the current `self.x` (elastic coordinates `eta`), into
@@ -660,12 +736,17 @@ impl MultiRate {
     /// When the controls change between steps (a zero-order-hold input), the forcing history of
     /// the multistep formulas is moved to the new controls, G_{k−1} += Φᵀ (∂b/∂u) Δu, so that
     /// the extrapolation sees only the state's evolution and a step input costs no order.
-    fn shift_history_to(&mut self, u: &Controls, dynamic_pressure: f64, elastic_shift: &mut DVector<f64>) {
+    fn shift_history_to(
+        &mut self,
+        u: &Controls,
+        dynamic_pressure: f64,
+        elastic_shift: &mut DVector<f64>,
+    ) -> bool {
         elastic_shift.fill(0.0);
         let previous = self.previous_controls.replace(*u);
-        let Some(previous) = previous else { return };
+        let Some(previous) = previous else { return false };
         if previous == *u {
-            return;
+            return false;
         }
         let (now, before) = (u.to_array(), previous.to_array());
         self.control_change.fill(0.0);
@@ -680,6 +761,7 @@ impl MultiRate {
         // The accelerations jump with the controls: V̇ = Φ ṡ moves by Φ Δṡ.
         self.velocity_rate.gemv(1.0, &self.frame.phi, &self.control_change, 1.0);
         elastic_shift.copy_from(&self.control_change.rows(6, n_e));
+        true
     }
 
     /// Fourth-order Adams–Bashforth for s_r (the part of its forcing that does not move with
@@ -708,13 +790,19 @@ impl MultiRate {
 
     /// x = [R, Θ, D η, Φ (s_r, η̇)].
     fn assemble_state(&mut self) {
-        let Some(job) = &self.job else { return };
+        let Some(job) = self.job.take() else { return };
+        self.assemble(&job.eta, &job.eta_dot, self.rigid_momentum);
+        self.job = Some(job);
+    }
+
+    /// x = [R, Θ, D η, Φ (s_r, η̇)] for the given elastic state and rigid modal momentum.
+    fn assemble(&mut self, eta: &DVector<f64>, eta_dot: &DVector<f64>, rigid_momentum: Vector6<f64>) {
         let (n_e, layout) = (self.layout.n_e, self.layout);
         self.x.fixed_rows_mut::<3>(StateLayout::POSITION).copy_from(&self.position);
         self.x.fixed_rows_mut::<3>(StateLayout::EULER).copy_from(&self.euler);
-        self.x.rows_mut(StateLayout::ELASTIC, n_e).gemv(1.0, &self.frame.d, &job.eta, 0.0);
-        self.work.fixed_rows_mut::<6>(0).copy_from(&self.rigid_momentum);
-        self.work.rows_mut(6, n_e).copy_from(&job.eta_dot);
+        self.x.rows_mut(StateLayout::ELASTIC, n_e).gemv(1.0, &self.frame.d, eta, 0.0);
+        self.work.fixed_rows_mut::<6>(0).copy_from(&rigid_momentum);
+        self.work.rows_mut(6, n_e).copy_from(eta_dot);
         self.x.rows_mut(layout.velocity(), layout.n_dof()).gemv(1.0, &self.frame.phi, &self.work, 0.0);
     }
 }
