@@ -159,6 +159,20 @@ impl Model {
         Ok(model)
     }
 
+    /// The full model, or with `reduced = Some(m)` the reduced model on its first m elastic
+    /// modes.
+    pub fn build_full_or_reduced(
+        data: AircraftData,
+        options: ModelOptions,
+        reduced: Option<usize>,
+    ) -> Result<Self, ModelError> {
+        let full = Self::build(data, options)?;
+        match reduced {
+            Some(m) => full.reduced(m),
+            None => Ok(full),
+        }
+    }
+
     /// The reduced model on the first `m` elastic vacuum modes (MODEL.md §9): the same
     /// model in the basis q_e = D_e ζ.
     pub fn reduced(&self, m: usize) -> Result<Self, ModelError> {

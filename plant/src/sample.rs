@@ -1,13 +1,11 @@
 //! Canonical sample models, shared by tests, benchmarks and documentation (STYLE.md:
 //! AeroBeams.jl's SampleModels).
 
-use crate::data::{
-    AeroData, AircraftData, ComponentData, DataError, Section, GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE,
-};
+use crate::data::{AeroData, AircraftData, ComponentData, DataError, Section};
 
 /// The notional full-scale GTM shipped with the project (MODEL.md §11).
 pub fn gtm() -> Result<AircraftData, DataError> {
-    AircraftData::from_json_str(GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE)
+    AircraftData::from_file_or_gtm(None)
 }
 
 /// Properties of a uniform beam (SI).

@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use super::{load_data, CliError};
+use super::CliError;
+use crate::data::AircraftData;
 use crate::trim::{trim_level_flight, Trim, TrimRequest};
 use crate::{Model, ModelOptions};
 
@@ -23,12 +24,8 @@ pub struct FlightArgs {
 
 /// The model the arguments ask for (full, or reduced on the first m elastic modes).
 pub fn build_model(args: &FlightArgs) -> Result<Model, CliError> {
-    let data = load_data(args.data.as_deref())?;
-    let full = Model::build(data, ModelOptions::with_n(args.n))?;
-    Ok(match args.reduced {
-        Some(m) => full.reduced(m)?,
-        None => full,
-    })
+    let data = AircraftData::from_file_or_gtm(args.data.as_deref())?;
+    Ok(Model::build_full_or_reduced(data, ModelOptions::with_n(args.n), args.reduced)?)
 }
 
 /// Trims `model` at the requested condition.

@@ -10,9 +10,8 @@ pub mod sim;
 pub mod trim;
 
 use std::fmt;
-use std::path::Path;
 
-use crate::data::{AircraftData, DataError};
+use crate::data::DataError;
 use crate::modal::ModalError;
 use crate::model::ModelError;
 
@@ -100,13 +99,5 @@ impl From<crate::dynamics::DynamicsError> for CliError {
 impl From<crate::linear::EigenError> for CliError {
     fn from(e: crate::linear::EigenError) -> Self {
         Self::Eigen(e)
-    }
-}
-
-/// The data set from `path`, or the embedded notional GTM.
-pub fn load_data(path: Option<&Path>) -> Result<AircraftData, DataError> {
-    match path {
-        Some(p) => AircraftData::from_file(p),
-        None => crate::sample::gtm(),
     }
 }

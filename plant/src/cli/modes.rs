@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
-use super::{load_data, CliError};
+use super::CliError;
+use crate::data::AircraftData;
 use crate::modal::{describe_modes, vacuum_modes, ModeDescription};
 use crate::structure::mass::MassProperties;
 use crate::{Model, ModelOptions};
@@ -27,7 +28,7 @@ pub struct ModesArgs {
 
 /// Runs the command and returns what it prints.
 pub fn run_modes(args: &ModesArgs) -> Result<String, CliError> {
-    let data = load_data(args.data.as_deref())?;
+    let data = AircraftData::from_file_or_gtm(args.data.as_deref())?;
     let model = Model::build(data, ModelOptions::with_n(args.n))?;
     let modes = vacuum_modes(&model)?;
     let described = describe_modes(&model, &modes);

@@ -216,6 +216,14 @@ impl AircraftData {
         Ok(data)
     }
 
+    /// The data set from `path`, or the embedded notional GTM when `None`.
+    pub fn from_file_or_gtm(path: Option<&Path>) -> Result<Self, DataError> {
+        match path {
+            Some(p) => Self::from_file(p),
+            None => Self::from_json_str(GTM_NOTIONAL_JSON, GTM_NOTIONAL_SOURCE),
+        }
+    }
+
     /// The index of a component by name.
     pub fn component_index(&self, name: &str) -> Option<usize> {
         self.components.iter().position(|c| c.name == name)

@@ -219,14 +219,13 @@ impl ElasticOscillators {
             damping_feedback,
         };
         for k in 0..n {
-            let w = omega_squared[k].sqrt();
-            let (s, c) = (w * h).sin_cos();
+            let [c, s_w, w_s, omc, ramp, quadratic] = propagator(omega_squared[k], h);
             o.cos[k] = c;
-            o.sin_over_omega[k] = s / w;
-            o.omega_sin[k] = w * s;
-            o.one_minus_cos_over_omega2[k] = (1.0 - c) / (w * w);
-            o.ramp[k] = (h - s / w) / (w * w);
-            o.quadratic[k] = (h * h - 2.0 * (1.0 - c) / (w * w)) / (w * w);
+            o.sin_over_omega[k] = s_w;
+            o.omega_sin[k] = w_s;
+            o.one_minus_cos_over_omega2[k] = omc;
+            o.ramp[k] = ramp;
+            o.quadratic[k] = quadratic;
         }
         o
     }
@@ -293,6 +292,22 @@ impl ElasticOscillators {
             job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
         }
     }
+}
+
+/// The exact response of η̈ + ω² η = F₀ + F₁ τ + F₂ τ² over a step h, per unit of each term:
+/// [cos ωh, sin ωh / ω, ω sin ωh, (1 − cos ωh)/ω², (h − sin ωh/ω)/ω², (h² − 2(1 − cos ωh)/ω²)/ω²].
+fn propagator(omega_squared: f64, h: f64) -> [f64; 6] {
+    let w = omega_squared.sqrt();
+    let (s, c) = (w * h).sin_cos();
+    let one_minus_cos = (1.0 - c) / omega_squared;
+    [
+        c,
+        s / w,
+        w * s,
+        one_minus_cos,
+        (h - s / w) / omega_squared,
+        (h * h - 2.0 * one_minus_cos) / omega_squared,
+    ]
 }
 
 /// The elastic thread's working vectors.
@@ -393,7 +408,7 @@ pub struct MultiRate {
     feedback_full: (DMatrix<f64>, DMatrix<f64>),
     /// Per mode over one macro step: cos ωH, sin ωH / ω, ω sin ωH, (1 − cos ωH)/ω²,
     /// (H − sin ωH/ω)/ω².
-    macro_propagator: Vec<[f64; 5]>,
+    macro_propagator: Vec<[f64; 6]>,
     /// G_e of the previous step (moved to the current controls), for the predictor's slope.
     previous_elastic_forcing: Option<DVector<f64>>,
     /// The predicted (η, η̇) at the end of the step in progress; then its error.
@@ -428,15 +443,8 @@ impl MultiRate {
         let rigid_feedback =
             (stiffness_feedback.rows(0, 6).into_owned(), damping_feedback.rows(0, 6).into_owned());
         let feedback_full = (stiffness_feedback.clone(), damping_feedback.clone());
-        let macro_propagator: Vec<[f64; 5]> = frame
-            .omega_squared
-            .iter()
-            .map(|w2| {
-                let w = w2.sqrt();
-                let (s, c) = (w * macro_step).sin_cos();
-                [c, s / w, w * s, (1.0 - c) / w2, (macro_step - s / w) / w2]
-            })
-            .collect();
+        let macro_propagator: Vec<[f64; 6]> =
+            frame.omega_squared.iter().map(|w2| propagator(*w2, macro_step)).collect();
         let oscillators = ElasticOscillators::new(
             &frame.omega_squared,
             macro_step,
@@ -675,7 +683,7 @@ impl MultiRate {
             *previous += self.control_change.rows(6, n_e);
         }
         let (p, pd) = (&mut self.predicted.0, &mut self.predicted.1);
-        for (k, [c, s_w, w_s, omc, ramp]) in self.macro_propagator.iter().enumerate() {
+        for (k, [c, s_w, w_s, omc, ramp, _]) in self.macro_propagator.iter().enumerate() {
             let f = self.modal[6 + k];
             let slope = self.previous_elastic_forcing.as_ref().map_or(0.0, |g| (f - g[k]) / self.macro_step);
             p[k] = c * eta[k] + s_w * eta_dot[k] + omc * f + ramp * slope;

@@ -11,6 +11,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector};
 
 use crate::atmosphere::isa;
+use crate::data::AircraftData;
 use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Scratch, StateLayout};
 use crate::integrate::{DormandPrince, MultiRate, MultiRateError, MultiRateOptions, Rk4, Tolerances};
 use crate::modal::vacuum_modes;
@@ -75,16 +76,15 @@ pub struct Prepared {
 
 /// Builds the model, trims it and resolves the inputs (files relative to `base_dir`).
 pub fn prepare(scenario: Scenario, source: &str, base_dir: &Path) -> Result<Prepared, SimError> {
-    let data = match &scenario.model.data {
-        Some(path) => crate::data::AircraftData::from_file(&base_dir.join(path)).map_err(ModelError::Data),
-        None => crate::sample::gtm().map_err(ModelError::Data),
-    }
+    let path = scenario.model.data.as_ref().map(|p| base_dir.join(p));
+    let data =
+        AircraftData::from_file_or_gtm(path.as_deref()).map_err(|e| SimError::Model(ModelError::Data(e)))?;
+    let model = Model::build_full_or_reduced(
+        data,
+        ModelOptions::with_n(scenario.model.n),
+        scenario.model.reduced_modes,
+    )
     .map_err(SimError::Model)?;
-    let full = Model::build(data, ModelOptions::with_n(scenario.model.n)).map_err(SimError::Model)?;
-    let model = match scenario.model.reduced_modes {
-        Some(m) => full.reduced(m).map_err(SimError::Model)?,
-        None => full,
-    };
     let request = TrimRequest {
         mach: scenario.trim.mach,
         altitude_m: scenario.trim.altitude_m,

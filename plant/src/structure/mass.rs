@@ -200,11 +200,6 @@ impl MassMatrix {
         parts
     }
 
-    /// Number of generalized velocities N = 6 + N_e.
-    pub fn dim(&self) -> usize {
-        self.m0.nrows()
-    }
-
     /// M(0).
     pub fn m0(&self) -> &DMatrix<f64> {
         &self.m0

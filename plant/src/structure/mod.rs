@@ -67,6 +67,7 @@ impl Structure {
     /// The same structure in the basis q_e = D ζ (Eqs. 39–51): P → P D, G → G D, K → Dᵀ K D.
     /// `d` maps this structure's coordinates to the new ones (N_e × m).
     pub fn in_basis(&self, d: &DMatrix<f64>) -> Self {
+        let stiffness = d.transpose() * &self.stiffness * d;
         let p = &self.mass_points;
         let mass_points = PointSet {
             p0: p.p0.clone(),
@@ -85,8 +86,8 @@ impl Structure {
             rules: self.rules.clone(),
             mass: MassMatrix::from_points(&mass_points),
             mass_points,
-            stiffness_sparse: SparseRows::from_dense(&(d.transpose() * &self.stiffness * d)),
-            stiffness: d.transpose() * &self.stiffness * d,
+            stiffness_sparse: SparseRows::from_dense(&stiffness),
+            stiffness,
             stiffness_full: self.stiffness_full.clone(),
         }
     }

@@ -10,7 +10,6 @@ use nalgebra::DMatrix;
 /// A matrix stored as runs of nonzero entries within each row.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SparseRows {
-    rows: usize,
     /// (row, first column, offset into `values`, length).
     runs: Vec<(usize, usize, usize, usize)>,
     values: Vec<f64>,
@@ -19,7 +18,7 @@ pub struct SparseRows {
 impl SparseRows {
     /// Keeps the entries of `m` that are not exactly zero.
     pub fn from_dense(m: &DMatrix<f64>) -> Self {
-        let mut s = SparseRows { rows: m.nrows(), runs: Vec::new(), values: Vec::new() };
+        let mut s = SparseRows { runs: Vec::new(), values: Vec::new() };
         for i in 0..m.nrows() {
             let mut j = 0;
             while j < m.ncols() {
@@ -58,11 +57,6 @@ impl SparseRows {
                 x[row] * dot(&self.values[offset..offset + len], &y[col..col + len])
             })
             .sum()
-    }
-
-    /// Number of rows.
-    pub fn nrows(&self) -> usize {
-        self.rows
     }
 }
 
