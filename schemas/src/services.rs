@@ -1,0 +1,350 @@
+//! The iceoryx2 services, each defined in exactly one function so that every process opens it
+//! with the same settings (an opener's settings are only minimum requirements; the creator's
+//! win). Publish/subscribe has no wake-up of its own: each data service that a process waits on
+//! is paired with an event service of the same name, whose notifier the publisher fires after
+//! every send.
+//!
+//! | service | payload | history | subscriber buffer | publishers | event |
+//! |---|---|---|---|---|---|
+//! | `gtm/plant/state` | [`PlantState`] | 1 (a late controller gets the current state) | 4 | 1 | yes |
+//! | `gtm/controller/command` | [`Command`] | 0 | 8 (none lost between two steps) | 8 | yes |
+//! | `gtm/plant/status` | [`PlantStatus`] | 1 | 2 | 1 | no |
+//! | `gtm/controller/status` | [`ControllerStatus`] | 1 | 4 | 8 | no |
+//! | `gtm/reference` | [`ReferenceProfile`] | 1 (the profile in force) | 4 | 4 | no |
+//!
+//! All use safe overflow: a full subscriber queue drops its oldest sample (latest-value
+//! semantics), so a slow reader never blocks a writer.
+
+use std::fmt;
+use std::time::Duration;
+
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::wire::{Command, ControllerStatus, PlantState, PlantStatus, ReferenceProfile};
+
+/// The service type of every port: inter-process, shared memory.
+pub type Ipc = ipc::Service;
+
+/// Name of the plant's state service.
+pub const PLANT_STATE: &str = "gtm/plant/state";
+/// Name of the command service.
+pub const COMMAND: &str = "gtm/controller/command";
+/// Name of the plant's status service.
+pub const PLANT_STATUS: &str = "gtm/plant/status";
+/// Name of the controllers' status service.
+pub const CONTROLLER_STATUS: &str = "gtm/controller/status";
+/// Name of the reference service.
+pub const REFERENCE: &str = "gtm/reference";
+
+/// Nodes a service admits (plant, controllers during a swap, bridge, tools, tests).
+const MAX_NODES: usize = 16;
+
+/// An IPC failure, naming the service and what went wrong.
+#[derive(Debug)]
+pub struct IpcError {
+    /// Service or port concerned.
+    pub what: String,
+    /// Reason.
+    pub reason: String,
+}
+
+impl fmt::Display for IpcError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "iceoryx2 {}: {}", self.what, self.reason)
+    }
+}
+
+impl std::error::Error for IpcError {}
+
+fn ipc_error(what: impl Into<String>, reason: impl fmt::Debug) -> IpcError {
+    IpcError { what: what.into(), reason: format!("{reason:?}") }
+}
+
+/// The iceoryx2 configuration for a domain: the global default with `prefix` for every file
+/// it creates, so that runs (and tests) with different prefixes never see each other.
+pub fn domain_config(prefix: &str) -> Result<Config, IpcError> {
+    let valid = !prefix.is_empty()
+        && prefix.len() <= 32
+        && prefix.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if !valid {
+        return Err(IpcError {
+            what: "prefix".into(),
+            reason: format!("'{prefix}' must be 1 to 32 characters from [A-Za-z0-9_-]"),
+        });
+    }
+    let mut config = Config::global_config().clone();
+    config.global.prefix = FileName::new(format!("{prefix}_").as_bytes())
+        .map_err(|e| ipc_error(format!("prefix '{prefix}'"), e))?;
+    Ok(config)
+}
+
+/// Creates this process's node in the domain `prefix`. Dead nodes of crashed runs in the same
+/// domain are cleaned up by iceoryx2 on node creation and on service open.
+pub fn node(prefix: &str, name: &str) -> Result<Node<Ipc>, IpcError> {
+    let config = domain_config(prefix)?;
+    let node_name = NodeName::new(name).map_err(|e| ipc_error(format!("node name '{name}'"), e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .create::<Ipc>()
+        .map_err(|e| ipc_error(format!("node '{name}' in domain '{prefix}'"), e))
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| ipc_error(format!("service name '{name}'"), e))
+}
+
+/// Maps an open failure to an error that says what a mismatch means.
+fn open_error<T: ZeroCopySend>(name: &str, e: PublishSubscribeOpenOrCreateError) -> IpcError {
+    // SAFETY: `type_name` only returns the static name the derive wrote.
+    let payload = unsafe { <T as ZeroCopySend>::type_name() };
+    match e {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::IncompatibleTypes,
+        ) => IpcError {
+            what: format!("service '{name}'"),
+            reason: format!(
+                "incompatible schema: the running service carries a different payload type than \
+                 this process's {payload} (processes built from different schema versions cannot \
+                 talk; rebuild them from one checkout)"
+            ),
+        },
+        other => ipc_error(format!("service '{name}' ({payload})"), other),
+    }
+}
+
+struct Qos {
+    history: usize,
+    buffer: usize,
+    publishers: usize,
+    subscribers: usize,
+}
+
+fn pubsub<T: fmt::Debug + ZeroCopySend>(
+    node: &Node<Ipc>,
+    name: &str,
+    qos: Qos,
+) -> Result<PubSubFactory<Ipc, T, ()>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .history_size(qos.history)
+        .subscriber_max_buffer_size(qos.buffer)
+        .subscriber_max_borrowed_samples(2)
+        .max_publishers(qos.publishers)
+        .max_subscribers(qos.subscribers)
+        .max_nodes(MAX_NODES)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_error::<T>(name, e))
+}
+
+/// `gtm/plant/state`.
+pub fn plant_state(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, PlantState, ()>, IpcError> {
+    pubsub(node, PLANT_STATE, Qos { history: 1, buffer: 4, publishers: 1, subscribers: 8 })
+}
+
+/// `gtm/controller/command`.
+pub fn command(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, Command, ()>, IpcError> {
+    pubsub(node, COMMAND, Qos { history: 0, buffer: 8, publishers: 8, subscribers: 4 })
+}
+
+/// `gtm/plant/status`.
+pub fn plant_status(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, PlantStatus, ()>, IpcError> {
+    pubsub(node, PLANT_STATUS, Qos { history: 1, buffer: 2, publishers: 1, subscribers: 8 })
+}
+
+/// `gtm/controller/status`.
+pub fn controller_status(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, ControllerStatus, ()>, IpcError> {
+    pubsub(node, CONTROLLER_STATUS, Qos { history: 1, buffer: 4, publishers: 8, subscribers: 8 })
+}
+
+/// `gtm/reference`.
+pub fn reference(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, ReferenceProfile, ()>, IpcError> {
+    pubsub(node, REFERENCE, Qos { history: 1, buffer: 4, publishers: 4, subscribers: 8 })
+}
+
+/// The event service paired with data service `name`.
+fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(8)
+        .max_listeners(8)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| ipc_error(format!("event service '{name}'"), e))
+}
+
+/// A publisher that wakes its subscribers: the data port and the paired event's notifier.
+pub struct Sender<T: fmt::Debug + ZeroCopySend + 'static> {
+    what: &'static str,
+    publisher: Publisher<Ipc, T, ()>,
+    notifier: Option<Notifier<Ipc>>,
+}
+
+impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
+    /// Sends a copy of `value` and, for a waking sender, notifies the listeners.
+    /// Returns the number of subscribers reached.
+    pub fn send(&self, value: &T) -> Result<usize, IpcError> {
+        let sample = self.publisher.loan_uninit().map_err(|e| ipc_error(format!("{} loan", self.what), e))?;
+        let reached =
+            sample.write_payload(*value).send().map_err(|e| ipc_error(format!("{} send", self.what), e))?;
+        if let Some(n) = &self.notifier {
+            n.notify().map_err(|e| ipc_error(format!("{} notify", self.what), e))?;
+        }
+        Ok(reached)
+    }
+
+    /// Refreshes the connections so that subscribers that appeared since the last send are
+    /// reached (and get the history) without waiting for the next send.
+    pub fn refresh(&self) {
+        let _ = self.publisher.update_connections();
+        if let Some(n) = &self.notifier {
+            let _ = n.update_connections();
+        }
+    }
+}
+
+/// A subscriber with the paired event's listener for waking.
+pub struct Receiver<T: fmt::Debug + ZeroCopySend + 'static> {
+    what: &'static str,
+    subscriber: Subscriber<Ipc, T, ()>,
+    listener: Option<Listener<Ipc>>,
+}
+
+impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
+    /// The next queued sample, if any (copied out of shared memory).
+    pub fn try_receive(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(ipc_error(format!("{} receive", self.what), e)),
+        }
+    }
+
+    /// Blocks on the paired event until notified or `timeout` passes (no spinning), draining
+    /// the pending notifications. Returns whether a notification arrived. Without a listener,
+    /// sleeps for `timeout`.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        match &self.listener {
+            Some(l) => {
+                let mut woke = false;
+                l.timed_wait(|_| woke = true, timeout)
+                    .map_err(|e| ipc_error(format!("{} wait", self.what), e))?;
+                if woke {
+                    let _ = l.try_wait(|_| {});
+                }
+                Ok(woke)
+            }
+            None => {
+                std::thread::sleep(timeout);
+                Ok(false)
+            }
+        }
+    }
+
+    /// Refreshes the connections to publishers that appeared since.
+    pub fn refresh(&self) {
+        let _ = self.subscriber.update_connections();
+    }
+}
+
+fn sender<T: fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    what: &'static str,
+    factory: PubSubFactory<Ipc, T, ()>,
+    wake: bool,
+) -> Result<Sender<T>, IpcError> {
+    let publisher = factory
+        .publisher_builder()
+        .max_loaned_samples(2)
+        .create()
+        .map_err(|e| ipc_error(format!("{what} publisher"), e))?;
+    let notifier = if wake {
+        let e = event(node, what)?;
+        Some(e.notifier_builder().create().map_err(|e| ipc_error(format!("{what} notifier"), e))?)
+    } else {
+        None
+    };
+    Ok(Sender { what, publisher, notifier })
+}
+
+fn receiver<T: fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    what: &'static str,
+    factory: PubSubFactory<Ipc, T, ()>,
+    history: usize,
+    wake: bool,
+) -> Result<Receiver<T>, IpcError> {
+    let mut builder = factory.subscriber_builder();
+    if history > 0 {
+        builder = builder.history_request(history);
+    }
+    let subscriber = builder.create().map_err(|e| ipc_error(format!("{what} subscriber"), e))?;
+    let listener = if wake {
+        let e = event(node, what)?;
+        Some(e.listener_builder().create().map_err(|e| ipc_error(format!("{what} listener"), e))?)
+    } else {
+        None
+    };
+    Ok(Receiver { what, subscriber, listener })
+}
+
+/// Publishes the plant's state and wakes the controllers.
+pub fn plant_state_sender(node: &Node<Ipc>) -> Result<Sender<PlantState>, IpcError> {
+    sender(node, PLANT_STATE, plant_state(node)?, true)
+}
+
+/// Receives the plant's state; `wake` to be woken by each new state.
+pub fn plant_state_receiver(node: &Node<Ipc>, wake: bool) -> Result<Receiver<PlantState>, IpcError> {
+    receiver(node, PLANT_STATE, plant_state(node)?, 1, wake)
+}
+
+/// Publishes commands and wakes the plant.
+pub fn command_sender(node: &Node<Ipc>) -> Result<Sender<Command>, IpcError> {
+    sender(node, COMMAND, command(node)?, true)
+}
+
+/// Receives commands; `wake` to be woken by each.
+pub fn command_receiver(node: &Node<Ipc>, wake: bool) -> Result<Receiver<Command>, IpcError> {
+    receiver(node, COMMAND, command(node)?, 0, wake)
+}
+
+/// Publishes the plant's status.
+pub fn plant_status_sender(node: &Node<Ipc>) -> Result<Sender<PlantStatus>, IpcError> {
+    sender(node, PLANT_STATUS, plant_status(node)?, false)
+}
+
+/// Receives the plant's status (the latest one on connect).
+pub fn plant_status_receiver(node: &Node<Ipc>) -> Result<Receiver<PlantStatus>, IpcError> {
+    receiver(node, PLANT_STATUS, plant_status(node)?, 1, false)
+}
+
+/// Publishes a controller's status.
+pub fn controller_status_sender(node: &Node<Ipc>) -> Result<Sender<ControllerStatus>, IpcError> {
+    sender(node, CONTROLLER_STATUS, controller_status(node)?, false)
+}
+
+/// Receives the controllers' status.
+pub fn controller_status_receiver(node: &Node<Ipc>) -> Result<Receiver<ControllerStatus>, IpcError> {
+    receiver(node, CONTROLLER_STATUS, controller_status(node)?, 1, false)
+}
+
+/// Publishes reference profiles.
+pub fn reference_sender(node: &Node<Ipc>) -> Result<Sender<ReferenceProfile>, IpcError> {
+    sender(node, REFERENCE, reference(node)?, false)
+}
+
+/// Receives reference profiles (the one in force on connect).
+pub fn reference_receiver(node: &Node<Ipc>) -> Result<Receiver<ReferenceProfile>, IpcError> {
+    receiver(node, REFERENCE, reference(node)?, 1, false)
+}
