@@ -20,6 +20,7 @@ pub mod modal;
 pub mod model;
 pub mod paper;
 pub mod plot;
+pub mod process;
 pub mod sample;
 pub mod sim;
 pub mod structure;

@@ -308,3 +308,25 @@ fn is_mirror_image(a: &BeamGeometry, b: &BeamGeometry) -> bool {
         && (a.station - b.station).abs() < scale
         && mirrored(&a.e_z()).dot(&b.e_z()).abs() > 1.0 - 1e-9
 }
+
+/// Relative tip deflection below which a beam does not decide a mode's sign.
+const SIGN_THRESHOLD: f64 = 1e-3;
+
+/// The canonical signs s_k (±1) of the first `count` elastic vacuum modes: s_k makes the tip
+/// bending deflection of the first beam (in data order) that mode k deflects by more than
+/// 1e-3 of its largest tip deflection positive along that beam's z axis. Modal amplitudes
+/// multiplied by s_k no longer depend on the eigensolver's arbitrary sign, hence on n or on
+/// whether the model is full or reduced (the shipped GTM: mode 7 signed by the fuselage,
+/// mode 8, antisymmetric, by the right wing).
+pub fn canonical_signs(model: &Model, modes: &VacuumModes, count: usize) -> Vec<f64> {
+    let elastic = modes.omega_squared.len() - modes.rigid_modes;
+    (0..count.min(elastic))
+        .map(|k| {
+            let shape = modes.elastic_part(modes.rigid_modes + k);
+            let tips: Vec<f64> =
+                model.sensors.iter().map(|s| s.tip_deflection_of(shape.as_slice())).collect();
+            let largest = tips.iter().fold(0.0f64, |m, t| m.max(t.abs()));
+            tips.iter().find(|t| t.abs() > SIGN_THRESHOLD * largest).map_or(1.0, |t| t.signum())
+        })
+        .collect()
+}

@@ -250,6 +250,31 @@ pub fn time_histories(log: &crate::sim::Log, path: &Path) -> Result<(), CliError
     root.present().map_err(|e| err(e.to_string()))
 }
 
+/// Tracking of a closed-loop flight: each quantity against its setpoint, and the commands
+/// (`log` holds the controller's columns: `*_ref_*` beside the measured ones).
+pub fn tracking(log: &crate::sim::Log, path: &Path) -> Result<(), CliError> {
+    register_embedded_font();
+    let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
+    let pair = |a: &str, b: &str| vec![a.to_string(), b.to_string()];
+    let panels = [
+        ("pitch attitude [rad]", pair("theta_ref_rad", "theta_rad")),
+        ("bank angle [rad]", vec!["phi_ref_rad".into(), "phi_cmd_rad".into(), "phi_rad".into()]),
+        ("airspeed [m/s]", pair("airspeed_ref_m_s", "airspeed_m_s")),
+        ("altitude [m]", pair("altitude_ref_m", "altitude_m")),
+        ("surfaces [rad]", vec!["aileron_rad".into(), "elevator_rad".into(), "rudder_rad".into()]),
+        ("thrust [N]", vec!["thrust_N".into()]),
+    ];
+    let root = SVGBackend::new(path, (1400, 1050)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let time = log.column("time_s").unwrap_or_default();
+    for (area, (title, columns)) in root.split_evenly((3, 2)).iter().zip(&panels) {
+        let series: Vec<(String, Vec<f64>)> =
+            columns.iter().filter_map(|c| log.column(c).map(|v| (c.clone(), v))).collect();
+        line_panel(area, title, &time, &series).map_err(err)?;
+    }
+    root.present().map_err(|e| err(e.to_string()))
+}
+
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),

@@ -27,7 +27,13 @@ fn shipped_scenarios_are_valid() {
     names.sort();
     assert_eq!(
         names,
-        ["aileron_doublet.toml", "elevator_doublet.toml", "gust_encounter.toml", "trim_hold.toml"]
+        [
+            "aileron_doublet.toml",
+            "elevator_doublet.toml",
+            "flight.toml",
+            "gust_encounter.toml",
+            "trim_hold.toml"
+        ]
     );
     for name in names {
         let s = Scenario::from_file(&scenarios_dir().join(&name)).unwrap_or_else(|e| panic!("{e}"));
@@ -45,6 +51,16 @@ fn bad_scenarios_name_the_file_and_the_field() {
         ("duration_s = 1.0\n[integrator]\nelastic_substeps = 0", "integrator.elastic_substeps", "1 to 64"),
         ("duration_s = 1.0\n[gust]\ngradient_m = 500.0\nstart_s = 1.0", "gust.gradient_m", "9 to 107"),
         ("duration_s = 1.0\n[output]\nlog_rate_hz = 5000.0", "output.log_rate_hz", "coupling rate"),
+        ("duration_s = 1.0\n[plant]\nfailsafe_timeout_s = 0.0", "plant.failsafe_timeout_s", "positive"),
+        ("duration_s = 1.0\n[plant]\nfailsafe_hold = \"zero\"", "", "unknown variant"),
+        ("duration_s = 1.0\n[controller]\nreduced_modes = 0", "controller.reduced_modes", "1 to 8"),
+        ("duration_s = 1.0\n[[setpoint]]\ntime_s = 1.0\nphi_rad = 2.0", "setpoint[0].phi_rad", "must be in"),
+        (
+            "duration_s = 1.0\n[[setpoint]]\ntime_s = 2.0\n[[setpoint]]\ntime_s = 1.0",
+            "setpoint[1].time_s",
+            "previous",
+        ),
+        ("duration_s = 1.0\n[[setpoint]]\ntime_s = 1.0\nramp_s = -1.0", "setpoint[0].ramp_s", "non-negative"),
     ];
     for (text, field, reason) in cases {
         let e = Scenario::from_toml_str(text, "bad.toml").expect_err(text);

@@ -214,7 +214,11 @@ fn multirate_converges_to_the_reference() {
     let mut table = Vec::new();
     for rate in [1000.0, 2000.0] {
         for r in [1, 2, 4, 8] {
-            let options = MultiRateOptions { coupling_rate_hz: rate, elastic_substeps: r };
+            let options = MultiRateOptions {
+                coupling_rate_hz: rate,
+                elastic_substeps: r,
+                ..MultiRateOptions::default()
+            };
             let x = fly_multirate(&model, &t.state, &t.controls, &env, options, duration, |s| {
                 doublet(&t.controls, s)
             })

@@ -3,7 +3,9 @@
 
 use std::fmt;
 
-use crate::wire::{PlantState, ReferenceProfile, SetpointPoint, MAX_BEAMS, MAX_ELASTIC, MAX_MODES, MAX_SETPOINTS};
+use crate::wire::{
+    PlantState, ReferenceProfile, SetpointPoint, MAX_BEAMS, MAX_ELASTIC, MAX_MODES, MAX_SETPOINTS,
+};
 
 /// Why a sample was refused: the field and the reason.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,7 +58,8 @@ impl PlantState {
         finite("body_velocity_m_s", &self.body_velocity_m_s)?;
         finite("body_rates_rad_s", &self.body_rates_rad_s)?;
         finite("specific_force_m_s2", &self.specific_force_m_s2)?;
-        let air = [self.airspeed_m_s, self.alpha_rad, self.beta_rad, self.mach, self.altitude_m, self.load_factor];
+        let air =
+            [self.airspeed_m_s, self.alpha_rad, self.beta_rad, self.mach, self.altitude_m, self.load_factor];
         finite("air data", &air)?;
         finite("applied_controls", &self.applied_controls)?;
         finite("tip_deflection_m", &self.tip_deflection_m[..n_b])?;
@@ -83,7 +86,12 @@ pub struct Setpoint {
 
 impl Setpoint {
     fn of(p: &SetpointPoint) -> Self {
-        Self { theta_rad: p.theta_rad, phi_rad: p.phi_rad, airspeed_m_s: p.airspeed_m_s, altitude_m: p.altitude_m }
+        Self {
+            theta_rad: p.theta_rad,
+            phi_rad: p.phi_rad,
+            airspeed_m_s: p.airspeed_m_s,
+            altitude_m: p.altitude_m,
+        }
     }
 
     fn blend(a: &Self, b: &Self, s: f64) -> Self {
@@ -99,8 +107,8 @@ impl Setpoint {
 
 /// Limits on a setpoint: |θ| ≤ 30°, |φ| ≤ 60°, 50…350 m/s, −500…15 000 m.
 pub const SETPOINT_LIMITS: [(&str, f64, f64); 4] = [
-    ("theta_rad", -0.5236, 0.5236),
-    ("phi_rad", -1.0472, 1.0472),
+    ("theta_rad", -std::f64::consts::FRAC_PI_6, std::f64::consts::FRAC_PI_6),
+    ("phi_rad", -std::f64::consts::FRAC_PI_3, std::f64::consts::FRAC_PI_3),
     ("airspeed_m_s", 50.0, 350.0),
     ("altitude_m", -500.0, 15_000.0),
 ];

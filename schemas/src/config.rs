@@ -64,17 +64,38 @@ impl Default for PlantRuntime {
     }
 }
 
-fn positive(field: &str, v: f64, max: f64) -> Result<(), String> {
+/// A configuration value out of its range: the field (TOML path) and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConfigError {
+    /// The field, e.g. `plant.failsafe_timeout_s`.
+    pub field: String,
+    /// Why it is refused.
+    pub reason: String,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "field '{}': {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+fn refuse(field: &str, reason: String) -> ConfigError {
+    ConfigError { field: field.to_string(), reason }
+}
+
+fn positive(field: &str, v: f64, max: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 && v <= max {
         Ok(())
     } else {
-        Err(format!("'{field}' = {v}: must be positive and at most {max}"))
+        Err(refuse(field, format!("{v}: must be positive and at most {max}")))
     }
 }
 
 impl PlantRuntime {
     /// Checks the ranges; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         positive("plant.failsafe_timeout_s", self.failsafe_timeout_s, 10.0)?;
         positive("plant.lockstep_timeout_s", self.lockstep_timeout_s, 3600.0)?;
         positive("plant.status_rate_hz", self.status_rate_hz, 1000.0)?;
@@ -82,7 +103,10 @@ impl PlantRuntime {
             let names = ["thrust_n", "aileron_rad", "elevator_rad", "rudder_rad"];
             for (name, [lo, hi]) in names.iter().zip(l.ranges()) {
                 if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    return Err(format!("'plant.limits.{name}' = [{lo}, {hi}]: need finite min < max"));
+                    return Err(refuse(
+                        &format!("plant.limits.{name}"),
+                        format!("[{lo}, {hi}]: need finite min < max"),
+                    ));
                 }
             }
         }
@@ -97,10 +121,6 @@ pub enum Law {
     /// LQR with integral action on the reduced model.
     #[default]
     Baseline,
-    /// Baseline + model-reference adaptive control.
-    Mrac,
-    /// Baseline + MRAC with the optimal control modification.
-    Ocm,
 }
 
 impl Law {
@@ -108,8 +128,6 @@ impl Law {
     pub fn code(self) -> u32 {
         match self {
             Self::Baseline => 1,
-            Self::Mrac => 2,
-            Self::Ocm => 3,
         }
     }
 
@@ -117,8 +135,6 @@ impl Law {
     pub fn name(self) -> &'static str {
         match self {
             Self::Baseline => "baseline",
-            Self::Mrac => "mrac",
-            Self::Ocm => "ocm",
         }
     }
 }
@@ -143,12 +159,16 @@ impl Default for ControllerRuntime {
 
 impl ControllerRuntime {
     /// Checks the ranges; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         if !(1..=8).contains(&self.reduced_modes) {
-            return Err(format!("'controller.reduced_modes' = {}: must be 1 to 8", self.reduced_modes));
+            return Err(refuse(
+                "controller.reduced_modes",
+                format!("{}: must be 1 to 8", self.reduced_modes),
+            ));
         }
         if !(self.reference_wait_s.is_finite() && (0.0..=60.0).contains(&self.reference_wait_s)) {
-            return Err(format!("'controller.reference_wait_s' = {}: must be 0 to 60", self.reference_wait_s));
+            let reason = format!("{}: must be 0 to 60", self.reference_wait_s);
+            return Err(refuse("controller.reference_wait_s", reason));
         }
         Ok(())
     }

@@ -16,6 +16,7 @@
 //! semantics), so a slow reader never blocks a writer.
 
 use std::fmt;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use iceoryx2::config::Config;
@@ -100,6 +101,34 @@ pub fn node(prefix: &str, name: &str) -> Result<Node<Ipc>, IpcError> {
         .map_err(|e| ipc_error(format!("node '{name}' in domain '{prefix}'"), e))
 }
 
+/// Removes the resources of the dead nodes (crashed processes) of domain `prefix`; returns how
+/// many were removed. iceoryx2 also does this on node creation; calling it first lets a
+/// process say what it cleaned.
+pub fn remove_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
+    let config = domain_config(prefix)?;
+    let mut removed = 0;
+    Node::<Ipc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                removed += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ipc_error(format!("node list of domain '{prefix}'"), e))?;
+    Ok(removed)
+}
+
+/// Whether SIGINT or SIGTERM was received since the process's first node was created (read
+/// from iceoryx2's handler, which every node installs; latched, since reading resets it).
+pub fn termination_requested() -> bool {
+    static REQUESTED: AtomicBool = AtomicBool::new(false);
+    if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+        REQUESTED.store(true, Ordering::Relaxed);
+    }
+    REQUESTED.load(Ordering::Relaxed)
+}
+
 fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(name).map_err(|e| ipc_error(format!("service name '{name}'"), e))
 }
@@ -174,7 +203,10 @@ pub fn reference(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, ReferenceProfile
 }
 
 /// The event service paired with data service `name`.
-fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+fn event(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
     node.service_builder(&service_name(name)?)
         .event()
         .max_notifiers(8)
@@ -204,6 +236,15 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         Ok(reached)
     }
 
+    /// Wakes the listeners again without sending (for subscribers that connected late and got
+    /// the last sample from the history).
+    pub fn notify(&self) -> Result<(), IpcError> {
+        if let Some(n) = &self.notifier {
+            n.notify().map_err(|e| ipc_error(format!("{} notify", self.what), e))?;
+        }
+        Ok(())
+    }
+
     /// Refreshes the connections so that subscribers that appeared since the last send are
     /// reached (and get the history) without waiting for the next send.
     pub fn refresh(&self) {
@@ -231,25 +272,46 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         }
     }
 
-    /// Blocks on the paired event until notified or `timeout` passes (no spinning), draining
-    /// the pending notifications. Returns whether a notification arrived. Without a listener,
-    /// sleeps for `timeout`.
-    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        match &self.listener {
-            Some(l) => {
-                let mut woke = false;
-                l.timed_wait(|_| woke = true, timeout)
-                    .map_err(|e| ipc_error(format!("{} wait", self.what), e))?;
-                if woke {
-                    let _ = l.try_wait(|_| {});
-                }
-                Ok(woke)
-            }
-            None => {
-                std::thread::sleep(timeout);
-                Ok(false)
-            }
+    /// Consumes the pending notifications. Call it before draining the samples with
+    /// [`Self::try_receive`]: a notification that arrives after it stays pending for the next
+    /// [`Self::wait`], so no wake-up is lost; without it, notifications for samples taken
+    /// without waiting pile up in the event socket until the notifier blocks.
+    pub fn acknowledge(&self) -> Result<(), IpcError> {
+        if let Some(l) = &self.listener {
+            l.try_wait(|_| {}).map_err(|e| ipc_error(format!("{} acknowledge", self.what), e))?;
         }
+        Ok(())
+    }
+
+    /// Blocks on the paired event until notified or `timeout` passes (no spinning), draining
+    /// the pending notifications. Returns whether a notification arrived; a signal (EINTR)
+    /// returns `false` early, for the caller to check [`termination_requested`]. Without a
+    /// listener, sleeps for `timeout`.
+    ///
+    /// The wait is `ppoll` on the listener's socket: its timeout has the clock's resolution,
+    /// whereas `Listener::timed_wait` sets a socket receive timeout, which Linux rounds up to
+    /// whole scheduler ticks (4 ms with HZ = 250) — too coarse for a 1 ms step.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let Some(l) = &self.listener else {
+            std::thread::sleep(timeout);
+            return Ok(false);
+        };
+        // SAFETY: the descriptor belongs to the listener, which outlives this call; ppoll only
+        // reads it.
+        let fd = unsafe { l.file_descriptor().native_handle() };
+        let mut poll = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i64::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let ready = unsafe { libc::ppoll(&mut poll, 1, &ts, std::ptr::null()) };
+        if ready <= 0 {
+            return Ok(false);
+        }
+        let mut woke = false;
+        l.try_wait(|_| woke = true).map_err(|e| ipc_error(format!("{} wait", self.what), e))?;
+        Ok(woke)
     }
 
     /// Refreshes the connections to publishers that appeared since.

@@ -175,8 +175,16 @@ pub mod reject {
     /// Number of kinds.
     pub const KINDS: usize = 8;
     /// Names, in index order.
-    pub const NAMES: [&str; KINDS] =
-        ["non_finite", "clamped", "stale", "duplicate", "not_authority", "unknown_state", "malformed", "spare"];
+    pub const NAMES: [&str; KINDS] = [
+        "non_finite",
+        "clamped",
+        "stale",
+        "duplicate",
+        "not_authority",
+        "unknown_state",
+        "malformed",
+        "spare",
+    ];
 }
 
 /// Latency quantiles p50, p99, p99.9 in ns.
@@ -254,7 +262,7 @@ pub struct ControllerStatus {
     pub epoch: u32,
     /// [`controller_state`].
     pub state: u32,
-    /// Law: 1 baseline, 2 MRAC, 3 OCM.
+    /// Law ([`crate::config::Law::code`]).
     pub law: u32,
     /// States answered.
     pub commands_sent: u64,

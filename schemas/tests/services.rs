@@ -66,7 +66,7 @@ fn a_schema_version_mismatch_is_a_clear_error_at_open() {
     let c = node(&p2, "old").unwrap();
     let _old = c.service_builder(&name).publish_subscribe::<OldCommand>().open_or_create().unwrap();
     let d = node(&p2, "new").unwrap();
-    let e = services::command(&d).err().expect("mismatch accepted");
+    let Err(e) = services::command(&d) else { panic!("mismatch accepted") };
     let text = e.to_string();
     assert!(text.contains("incompatible schema") && text.contains("gtm.Command.v1"), "{text}");
 }

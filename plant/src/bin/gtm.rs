@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use plant::cli::flight::FlightArgs;
+use plant::cli::fly::{run_fly, FlyArgs};
 use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use plant::cli::modes::{run_modes, ModesArgs};
 use plant::cli::report::run_report;
@@ -112,6 +113,24 @@ enum Command {
         #[arg(long, default_value = "sim-out")]
         out: PathBuf,
     },
+    /// Fly a scenario closed loop: the plant and controller processes over iceoryx2.
+    Fly {
+        /// Flight scenario (TOML); the built-in 60 s flight (trim, pitch doublet, 30° bank turn).
+        #[arg(long, value_name = "FILE.toml")]
+        scenario: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "flight")]
+        out: PathBuf,
+        /// Run in lockstep as fast as possible (deterministic) instead of real time.
+        #[arg(long)]
+        lockstep: bool,
+        /// iceoryx2 domain prefix; a fresh one per run when absent.
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Skip the plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
     /// Markdown report with plots: this model's trim, eigenvalues and modes beside the paper's.
     Report {
         #[command(flatten)]
@@ -145,6 +164,9 @@ fn main() -> ExitCode {
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
+        Command::Fly { scenario, out, lockstep, prefix, no_plots } => {
+            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots })
+        }
     };
     match result {
         Ok(text) => match std::io::stdout().lock().write_all(text.as_bytes()) {

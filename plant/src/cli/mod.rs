@@ -2,9 +2,11 @@
 //! prints, so tests can drive it without a process.
 
 pub mod flight;
+pub mod fly;
 pub mod linearize;
 pub mod modes;
 pub mod npy;
+pub mod plant_process;
 pub mod report;
 pub mod sim;
 pub mod trim;

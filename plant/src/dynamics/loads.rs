@@ -67,6 +67,16 @@ pub struct BeamSensor {
 }
 
 impl BeamSensor {
+    /// The tip deflection at elastic coordinates `q_e`, m (allocation-free).
+    pub fn tip_deflection_of(&self, q_e: &[f64]) -> f64 {
+        self.tip_deflection.iter().zip(q_e.iter()).map(|(a, b)| a * b).sum()
+    }
+
+    /// The root bending moment at elastic coordinates `q_e`, N m (allocation-free).
+    pub fn root_bending_moment_of(&self, q_e: &[f64]) -> f64 {
+        self.root_bending_moment.iter().zip(q_e.iter()).map(|(a, b)| a * b).sum()
+    }
+
     /// One sensor per beam.
     pub fn all(data: &AircraftData, structure: &Structure) -> Vec<BeamSensor> {
         let layout = structure.skeleton.layout;

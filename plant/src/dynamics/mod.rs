@@ -18,7 +18,7 @@ use std::fmt;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 pub use loads::{BeamSensor, Engine};
-pub use outputs::{outputs, Outputs};
+pub use outputs::{flight_data, outputs, FlightData, Outputs};
 
 use crate::aero::{add_strip_loads, strip_positions, AeroScratch, Flow, GeneralizedForce, StripMotion};
 use crate::atmosphere::isa;

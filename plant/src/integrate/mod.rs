@@ -10,5 +10,5 @@ mod multirate;
 mod rk4;
 
 pub use dopri::{AdaptiveStats, DormandPrince, Tolerances};
-pub use multirate::{MultiRate, MultiRateError, MultiRateOptions};
+pub use multirate::{Handoff, MultiRate, MultiRateError, MultiRateOptions};
 pub use rk4::Rk4;

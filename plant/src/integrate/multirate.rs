@@ -68,12 +68,34 @@ pub struct MultiRateOptions {
     pub coupling_rate_hz: f64,
     /// Elastic sub-steps per macro step, r.
     pub elastic_substeps: usize,
+    /// How the elastic thread waits for the next macro step.
+    pub handoff: Handoff,
 }
 
 impl Default for MultiRateOptions {
     fn default() -> Self {
-        Self { coupling_rate_hz: 1000.0, elastic_substeps: 4 }
+        Self { coupling_rate_hz: 1000.0, elastic_substeps: 4, handoff: Handoff::THROUGHPUT }
     }
+}
+
+/// How long a thread polls a hand-off channel before it blocks: `spins` busy polls, then
+/// `yields` polls that yield the processor. Polling saves the tens of microseconds a parked
+/// thread takes to wake, which matters when steps follow each other back to back (batch runs,
+/// lockstep); a real-time loop that sleeps most of each period should block almost at once, so
+/// that the polling does not take a core from the other processes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Handoff {
+    /// Busy polls.
+    pub spins: u32,
+    /// Yielding polls after the busy ones.
+    pub yields: u32,
+}
+
+impl Handoff {
+    /// Steps back to back: poll for a while.
+    pub const THROUGHPUT: Self = Self { spins: 2_000, yields: 2_000 };
+    /// Paced steps with idle time between: block after a short spin.
+    pub const PACED: Self = Self { spins: 200, yields: 0 };
 }
 
 /// Why the production integrator cannot run.
@@ -343,18 +365,17 @@ impl ElasticWork {
     }
 }
 
-/// Polls before blocking: a parked thread takes tens of microseconds to wake on this class of
-/// machine, longer than a macro step's work, so each side polls for a bounded time first —
-/// spinning briefly, then yielding, so that an oversubscribed machine still makes progress.
-const SPIN_POLLS: u32 = 2_000;
-const YIELD_POLLS: u32 = 2_000;
-
-fn receive_spinning<T>(rx: &Receiver<T>) -> Result<T, crossbeam_channel::RecvError> {
-    for poll in 0..SPIN_POLLS + YIELD_POLLS {
+/// Polls before blocking ([`Handoff`]): a parked thread takes tens of microseconds to wake on
+/// this class of machine, longer than a macro step's work, so each side polls for a bounded
+/// time first — spinning briefly, then yielding, so that an oversubscribed machine still makes
+/// progress. The main thread waits only for the elastic thread's sub-steps and always polls
+/// with [`Handoff::THROUGHPUT`].
+fn receive_spinning<T>(rx: &Receiver<T>, handoff: Handoff) -> Result<T, crossbeam_channel::RecvError> {
+    for poll in 0..handoff.spins + handoff.yields {
         match rx.try_recv() {
             Ok(value) => return Ok(value),
             Err(crossbeam_channel::TryRecvError::Disconnected) => return Err(crossbeam_channel::RecvError),
-            Err(crossbeam_channel::TryRecvError::Empty) if poll < SPIN_POLLS => std::hint::spin_loop(),
+            Err(crossbeam_channel::TryRecvError::Empty) if poll < handoff.spins => std::hint::spin_loop(),
             Err(crossbeam_channel::TryRecvError::Empty) => std::thread::yield_now(),
         }
     }
@@ -365,10 +386,11 @@ fn spawn_elastic_thread(
     oscillators: ElasticOscillators,
     jobs: Receiver<Box<ElasticJob>>,
     results: Sender<Box<ElasticJob>>,
+    handoff: Handoff,
 ) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new().name("gtm-elastic".into()).spawn(move || {
         let mut work = ElasticWork::new(oscillators.cos.len());
-        while let Ok(mut job) = receive_spinning(&jobs) {
+        while let Ok(mut job) = receive_spinning(&jobs, handoff) {
             oscillators.advance(&mut job, &mut work);
             if results.send(job).is_err() {
                 break;
@@ -454,7 +476,7 @@ impl MultiRate {
         );
         let (job_tx, job_rx) = bounded::<Box<ElasticJob>>(1);
         let (result_tx, result_rx) = bounded::<Box<ElasticJob>>(1);
-        let thread = spawn_elastic_thread(oscillators, job_rx, result_tx)
+        let thread = spawn_elastic_thread(oscillators, job_rx, result_tx, options.handoff)
             .map_err(|_| MultiRateError::ElasticThread)?;
         let n_e = layout.n_e;
         let rigid = RigidState::of(&layout, x0);
@@ -577,7 +599,8 @@ impl MultiRate {
             .ok_or(MultiRateError::ElasticThread)?
             .send(job)
             .map_err(|_| MultiRateError::ElasticThread)?;
-        let mut job = receive_spinning(&self.results).map_err(|_| MultiRateError::ElasticThread)?;
+        let mut job = receive_spinning(&self.results, Handoff::THROUGHPUT)
+            .map_err(|_| MultiRateError::ElasticThread)?;
         job.prime = false;
         job.eta.copy_from(&eta_now);
         job.eta_dot.copy_from(&eta_dot_now);
@@ -659,7 +682,8 @@ impl MultiRate {
         let next = self.time + self.macro_step;
         self.modal_forcing(model, u, env, next, &eta_p)?;
         let (q_next, speed_next) = flight_pressure(&self.x, &self.layout, env, next);
-        let job = receive_spinning(&self.results).map_err(|_| MultiRateError::ElasticThread)?;
+        let job = receive_spinning(&self.results, Handoff::THROUGHPUT)
+            .map_err(|_| MultiRateError::ElasticThread)?;
         self.rigid_momentum += job.rigid_impulse.fixed_rows::<6>(0);
         self.predicted = (eta_p, eta_dot_p);
         self.predicted.0 -= &job.eta;

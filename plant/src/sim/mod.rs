@@ -179,6 +179,28 @@ impl Log {
         Some(self.rows.iter().map(|r| r[k]).collect())
     }
 
+    /// Reads the CSV text [`Self::to_csv`] writes; errors name `source`, the line and the reason.
+    pub fn from_csv(text: &str, source: &str) -> Result<Self, String> {
+        let mut lines = text.lines();
+        let header = lines.next().ok_or_else(|| format!("{source}: empty file"))?;
+        let columns: Vec<String> = header.split(',').map(str::to_string).collect();
+        let mut rows = Vec::new();
+        for (k, line) in lines.enumerate() {
+            let row: Result<Vec<f64>, _> = line.split(',').map(str::parse::<f64>).collect();
+            let row = row.map_err(|e| format!("{source}: line {}: {e}", k + 2))?;
+            if row.len() != columns.len() {
+                return Err(format!(
+                    "{source}: line {}: {} values for {} columns",
+                    k + 2,
+                    row.len(),
+                    columns.len()
+                ));
+            }
+            rows.push(row);
+        }
+        Ok(Self { columns, rows })
+    }
+
     /// CSV text with a header line; full precision, so that identical runs give identical files.
     pub fn to_csv(&self) -> String {
         let mut out = self.columns.join(",");
@@ -272,6 +294,7 @@ fn driver_for(
             let options = MultiRateOptions {
                 coupling_rate_hz: i.coupling_rate_hz,
                 elastic_substeps: i.elastic_substeps,
+                ..MultiRateOptions::default()
             };
             let m =
                 MultiRate::new(&p.model, x0, &p.trim.controls, env, options).map_err(SimError::Integrator)?;
@@ -307,15 +330,23 @@ pub fn initial_state(p: &Prepared) -> DVector<f64> {
     x
 }
 
-/// D⁻¹ for the first logged modes: η = (D⁻¹ q_e), D the elastic rows of the elastic modes.
-fn modal_projection(model: &Model, modes: &crate::modal::VacuumModes) -> DMatrix<f64> {
+/// The first logged modal amplitudes from the elastic coordinates: η_k = s_k (D⁻¹ q_e)_k, D
+/// the elastic rows of the elastic modes and s_k their canonical signs
+/// ([`crate::modal::canonical_signs`]), so that the amplitudes mean the same for every n and
+/// for the full and the reduced model.
+pub fn modal_projection(model: &Model, modes: &crate::modal::VacuumModes) -> DMatrix<f64> {
     let n_e = model.n_e();
     let d = modes.shapes.view((6, 6), (n_e, n_e)).into_owned();
     let inverse = d.try_inverse().unwrap_or_else(|| DMatrix::zeros(n_e, n_e));
-    inverse.rows(0, n_e.min(LOGGED_MODES)).into_owned()
+    let mut projection = inverse.rows(0, n_e.min(LOGGED_MODES)).into_owned();
+    for (k, sign) in crate::modal::canonical_signs(model, modes, LOGGED_MODES).iter().enumerate() {
+        projection.row_mut(k).scale_mut(*sign);
+    }
+    projection
 }
 
-fn log_columns(model: &Model) -> Vec<String> {
+/// The log's columns, units as suffixes.
+pub fn log_columns(model: &Model) -> Vec<String> {
     let mut c: Vec<String> = [
         "time_s",
         "X_m",

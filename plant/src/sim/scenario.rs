@@ -14,7 +14,16 @@
 //! [gust]        # gradient_m, amplitude_m_s (default: CS-25.341 U_ds), alleviation_factor,
 //!               # start_s (when the nose meets the front), direction = "vertical" | "lateral"
 //! [turbulence]  # intensity_m_s, length_scale_m, seed, components
+//! [plant]       # closed loop (gtm fly): failsafe_timeout_s, lockstep_timeout_s,
+//!               # failsafe_hold = "trim" | "last", status_rate_hz, [plant.limits]
+//! [controller]  # closed loop: law = "baseline", reduced_modes, reference_wait_s
+//! [[setpoint]]  # closed loop: time_s, ramp_s, theta_rad, phi_rad, airspeed_m_s, altitude_m
+//!               # (absent values carry over from the previous point; the first from trim)
 //! ```
+//!
+//! `gtm sim` flies the open loop (trim controls plus the inputs) and ignores the closed-loop
+//! sections; `gtm fly` flies the same file closed loop, the inputs then adding to the
+//! controller's commands.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -55,6 +64,35 @@ pub struct Scenario {
     pub gust: Option<GustSection>,
     /// Continuous turbulence.
     pub turbulence: Option<TurbulenceSection>,
+    /// The plant process (closed loop).
+    #[serde(default)]
+    pub plant: schemas::config::PlantRuntime,
+    /// The controller process (closed loop).
+    #[serde(default)]
+    pub controller: schemas::config::ControllerRuntime,
+    /// The reference profile the controller tracks (closed loop).
+    #[serde(default)]
+    pub setpoint: Vec<SetpointSection>,
+}
+
+/// `[[setpoint]]`: from `time_s`, move linearly over `ramp_s` to the given values; absent
+/// values carry over.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SetpointSection {
+    /// Start of the change, s.
+    pub time_s: f64,
+    /// Ramp duration, s (0: a step).
+    #[serde(default)]
+    pub ramp_s: f64,
+    /// Pitch attitude, rad.
+    pub theta_rad: Option<f64>,
+    /// Bank angle, rad.
+    pub phi_rad: Option<f64>,
+    /// Airspeed, m/s.
+    pub airspeed_m_s: Option<f64>,
+    /// Altitude, m.
+    pub altitude_m: Option<f64>,
 }
 
 /// `[model]`.
@@ -338,7 +376,95 @@ impl Scenario {
                 return err(name, "must be finite".into());
             }
         }
-        self.validate_wind(source)
+        self.validate_wind(source)?;
+        self.validate_closed_loop(source)
+    }
+
+    fn validate_closed_loop(&self, source: &str) -> Result<(), ScenarioError> {
+        let err = |e: schemas::config::ConfigError| ScenarioError {
+            source: source.into(),
+            field: e.field,
+            reason: e.reason,
+        };
+        self.plant.validate().map_err(err)?;
+        self.controller.validate().map_err(err)?;
+        if self.setpoint.len() + 1 > schemas::wire::MAX_SETPOINTS {
+            return Err(ScenarioError {
+                source: source.into(),
+                field: "setpoint".into(),
+                reason: format!(
+                    "{} points: at most {}",
+                    self.setpoint.len(),
+                    schemas::wire::MAX_SETPOINTS - 1
+                ),
+            });
+        }
+        let mut previous = 0.0;
+        for (k, p) in self.setpoint.iter().enumerate() {
+            let field = |name: &str| format!("setpoint[{k}].{name}");
+            let values = [p.theta_rad, p.phi_rad, p.airspeed_m_s, p.altitude_m];
+            for ((name, lo, hi), v) in schemas::check::SETPOINT_LIMITS.iter().zip(values) {
+                if let Some(v) = v.filter(|v| !(v.is_finite() && (*lo..=*hi).contains(v))) {
+                    return Err(ScenarioError {
+                        source: source.into(),
+                        field: field(name),
+                        reason: format!("{v}: must be in [{lo}, {hi}]"),
+                    });
+                }
+            }
+            if !(p.time_s.is_finite() && p.time_s >= previous) {
+                return Err(ScenarioError {
+                    source: source.into(),
+                    field: field("time_s"),
+                    reason: format!(
+                        "{}: must be finite and not before the previous point ({previous})",
+                        p.time_s
+                    ),
+                });
+            }
+            if !(p.ramp_s.is_finite() && p.ramp_s >= 0.0) {
+                return Err(ScenarioError {
+                    source: source.into(),
+                    field: field("ramp_s"),
+                    reason: format!("{}: must be non-negative", p.ramp_s),
+                });
+            }
+            previous = p.time_s;
+        }
+        Ok(())
+    }
+
+    /// The reference profile of the `[[setpoint]]` points, starting from the trim values
+    /// (θ_trim, level wings, trim airspeed and altitude).
+    pub fn reference_profile(
+        &self,
+        trim_theta_rad: f64,
+        trim_airspeed_m_s: f64,
+    ) -> schemas::wire::ReferenceProfile {
+        use schemas::wire::{ReferenceProfile, SetpointPoint};
+        let mut current = SetpointPoint {
+            time_s: 0.0,
+            ramp_s: 0.0,
+            theta_rad: trim_theta_rad,
+            phi_rad: 0.0,
+            airspeed_m_s: trim_airspeed_m_s,
+            altitude_m: self.trim.altitude_m,
+        };
+        let mut profile = ReferenceProfile { n_points: 1, ..ReferenceProfile::default() };
+        profile.points[0] = current;
+        for (k, p) in self.setpoint.iter().enumerate() {
+            current = SetpointPoint {
+                time_s: p.time_s,
+                ramp_s: p.ramp_s,
+                theta_rad: p.theta_rad.unwrap_or(current.theta_rad),
+                phi_rad: p.phi_rad.unwrap_or(current.phi_rad),
+                airspeed_m_s: p.airspeed_m_s.unwrap_or(current.airspeed_m_s),
+                altitude_m: p.altitude_m.unwrap_or(current.altitude_m),
+            };
+            profile.points[k + 1] = current;
+            profile.n_points += 1;
+        }
+        profile
     }
 
     fn validate_wind(&self, source: &str) -> Result<(), ScenarioError> {

@@ -1,0 +1,596 @@
+//! The controller process `gtm-controller`: answers every plant state with a command.
+//!
+//! It designs its law at start-up on the reduced model about trim (the scenario's data set,
+//! model order and flight condition), then sleeps on the plant's state event. For each new
+//! state it checks the sample, reads the reference profile in force (from `gtm/reference`;
+//! the trim hold until one arrives), computes the command and publishes it with the answered
+//! state's sequence number. The first command is bumpless: the integrators start so that it
+//! equals the command the plant last applied. It claims authority with an epoch one above the
+//! holder's, stops when another controller takes authority over, and exits when the plant
+//! announces the end of the flight.
+//!
+//! Exit codes: 0 finished (the flight ended, authority was handed over, or SIGINT/SIGTERM),
+//! 1 an error, 2 bad arguments.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use plant::dynamics::Controls;
+use plant::process::load_flight;
+use schemas::check::Setpoint as ProfileSetpoint;
+use schemas::config::Law;
+use schemas::monotonic_ns;
+use schemas::services::{self, IpcError};
+use schemas::wire::{controller_state, plant_flags, Command, ControllerStatus, PlantState, ReferenceProfile};
+
+use crate::baseline::{Baseline, BaselineWeights, Measurement, Setpoint, MODES};
+
+/// How long to sleep on the state event before checking for signals and a vanished plant.
+const POLL: Duration = Duration::from_millis(100);
+
+/// The GTM controller process: answers the plant's states over iceoryx2.
+#[derive(Debug, Parser)]
+#[command(name = "gtm-controller", version)]
+pub struct ControllerArgs {
+    /// Flight scenario (TOML) giving the data set, model and flight condition; the built-in
+    /// flight when absent.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// iceoryx2 domain (the plant's).
+    #[arg(long, default_value = "gtm")]
+    pub prefix: String,
+    /// Control law (the scenario's `[controller] law` when absent).
+    #[arg(long, value_enum)]
+    pub law: Option<LawArg>,
+    /// Controller id carried in every command (non-zero; the process id when absent).
+    #[arg(long)]
+    pub id: Option<u32>,
+    /// Wait this long at start for a reference profile, s (the scenario's
+    /// `[controller] reference_wait_s` when absent); without one the law holds the flight
+    /// condition it starts from.
+    #[arg(long)]
+    pub reference_wait: Option<f64>,
+    /// Give up when no plant state arrives for this long, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub connect_timeout: f64,
+    /// Directory for controller.csv and controller_summary.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Log every this many answered states.
+    #[arg(long, default_value_t = 10)]
+    pub log_every: u64,
+    /// No messages on stderr but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `--law`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LawArg {
+    /// LQR with integral action on the reduced model.
+    Baseline,
+}
+
+/// Why the controller stopped with an error.
+#[derive(Debug)]
+pub enum ControllerError {
+    /// Configuration or design.
+    Setup(String),
+    /// Shared memory.
+    Ipc(IpcError),
+    /// No plant.
+    NoPlant(f64),
+    /// Writing outputs.
+    Output(String),
+}
+
+impl fmt::Display for ControllerError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Setup(e) | Self::Output(e) => write!(f, "{e}"),
+            Self::Ipc(e) => write!(f, "{e}"),
+            Self::NoPlant(t) => write!(f, "no plant state arrived within {t} s"),
+        }
+    }
+}
+
+impl std::error::Error for ControllerError {}
+
+impl From<IpcError> for ControllerError {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+/// Parses the arguments and runs the controller.
+pub fn main() -> ExitCode {
+    let args = match ControllerArgs::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gtm-controller: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Why the answering loop ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ending {
+    /// The plant announced the end of the flight.
+    Finished,
+    /// Another controller took authority.
+    LostAuthority,
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// The plant stopped publishing.
+    PlantSilent,
+}
+
+/// Counters and tracking statistics of a run.
+#[derive(Clone, Debug, Default)]
+pub struct ControllerReport {
+    /// States answered.
+    pub commands_sent: u64,
+    /// State samples received.
+    pub states_received: u64,
+    /// Samples refused by their check (counted, dropped).
+    pub bad_states: u64,
+    /// Reference profiles refused.
+    pub bad_profiles: u64,
+    /// Profiles taken into use.
+    pub profiles: u64,
+    /// Commands the law refused to compute (measurement out of its range).
+    pub law_errors: u64,
+    /// Σ e² Δt of (θ − θ_ref), (φ − φ_ref), (V − V_ref), (h − h_ref) against the profile,
+    /// and of (φ − φ_cmd) against the law's shaped bank command.
+    pub integral_squared_error: [f64; 5],
+    /// Peak |error| of the same.
+    pub peak_error: [f64; 5],
+    /// Simulated time covered, s.
+    pub sim_time_s: f64,
+    /// Why it ended.
+    pub ending: Option<Ending>,
+    /// The log: time, setpoint (4), shaped bank command, measured (4), command (4).
+    pub log: Vec<[f64; 14]>,
+}
+
+/// Columns of `controller.csv`.
+pub const LOG_COLUMNS: [&str; 14] = [
+    "time_s",
+    "theta_ref_rad",
+    "phi_ref_rad",
+    "airspeed_ref_m_s",
+    "altitude_ref_m",
+    "phi_cmd_rad",
+    "theta_rad",
+    "phi_rad",
+    "airspeed_m_s",
+    "altitude_m",
+    "thrust_N",
+    "aileron_rad",
+    "elevator_rad",
+    "rudder_rad",
+];
+
+fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
+    let (scenario, source, _) =
+        load_flight(args.scenario.as_deref()).map_err(|e| ControllerError::Setup(e.to_string()))?;
+    let law = args.law.map(|_| Law::Baseline).unwrap_or(scenario.controller.law);
+    let id = args.id.unwrap_or(std::process::id()).max(1);
+    if args.id == Some(0) {
+        return Err(ControllerError::Setup("--id 0: controller ids are non-zero".into()));
+    }
+    if !(args.connect_timeout.is_finite() && args.connect_timeout > 0.0) {
+        return Err(ControllerError::Setup(format!(
+            "--connect-timeout {}: must be positive",
+            args.connect_timeout
+        )));
+    }
+    if args.log_every == 0 {
+        return Err(ControllerError::Setup("--log-every 0: must be at least 1".into()));
+    }
+    let started = Instant::now();
+    let data = plant::data::AircraftData::from_file_or_gtm(scenario.model.data.as_deref())
+        .map_err(|e| ControllerError::Setup(format!("{source}: {e}")))?;
+    let dt = 1.0 / scenario.integrator.coupling_rate_hz;
+    let design = crate::BaselineDesign::from_data(
+        data,
+        scenario.model.n,
+        scenario.controller.reduced_modes,
+        scenario.trim.mach,
+        scenario.trim.altitude_m,
+        dt,
+        BaselineWeights::default(),
+    )
+    .map_err(|e| ControllerError::Setup(format!("{source}: design of the {} law: {e}", law.name())))?;
+    if !args.quiet {
+        eprintln!(
+            "gtm-controller {id}: {} law designed on the reduced model (m = {}) in {:.2} s",
+            law.name(),
+            scenario.controller.reduced_modes,
+            started.elapsed().as_secs_f64()
+        );
+    }
+    let mut baseline = Baseline::new(design);
+    let reference_wait = args.reference_wait.unwrap_or(scenario.controller.reference_wait_s);
+    if !(reference_wait.is_finite() && (0.0..=60.0).contains(&reference_wait)) {
+        return Err(ControllerError::Setup(format!("--reference-wait {reference_wait}: must be 0 to 60 s")));
+    }
+    let report = answer(args, id, law, &mut baseline, reference_wait)?;
+    if !args.quiet {
+        print_report(id, &report);
+    }
+    if let Some(out) = &args.out {
+        write_outputs(out, &report)?;
+    }
+    Ok(())
+}
+
+/// The process's ports.
+struct Ports {
+    states: services::Receiver<PlantState>,
+    commands: services::Sender<Command>,
+    status: services::Sender<ControllerStatus>,
+    reference: services::Receiver<ReferenceProfile>,
+}
+
+fn answer(
+    args: &ControllerArgs,
+    id: u32,
+    law: Law,
+    baseline: &mut Baseline,
+    reference_wait_s: f64,
+) -> Result<ControllerReport, ControllerError> {
+    let node = services::node(&args.prefix, &format!("gtm-controller-{id}"))?;
+    let ports = Ports {
+        states: services::plant_state_receiver(&node, true)?,
+        commands: services::command_sender(&node)?,
+        status: services::controller_status_sender(&node)?,
+        reference: services::reference_receiver(&node)?,
+    };
+    let mut report = ControllerReport::default();
+    let mut profile = wait_for_profile(&ports, reference_wait_s, &mut report)?;
+    let Some(first) = next_state(&ports, Duration::from_secs_f64(args.connect_timeout), 0, &mut report)?
+    else {
+        return if services::termination_requested() {
+            report.ending = Some(Ending::Signal);
+            Ok(report)
+        } else {
+            Err(ControllerError::NoPlant(args.connect_timeout))
+        };
+    };
+    let epoch = first.authority_epoch + 1;
+    let mut status =
+        ControllerStatus { controller_id: id, epoch, law: law.code(), ..ControllerStatus::default() };
+    let mut hold = start_bumpless(baseline, &first, profile.as_ref())
+        .map_err(|e| ControllerError::Setup(format!("bumpless start: {e}")))?;
+    let mut state = first;
+    let mut last_command = Controls::from_array(first.applied_controls);
+    let mut sequence = 0u64;
+    let silence = Duration::from_secs_f64(args.connect_timeout);
+    loop {
+        let received_ns = monotonic_ns();
+        if let Some(p) = take_profile(&ports, &mut report)? {
+            profile = Some(p);
+        }
+        let sp = setpoint(profile.as_ref(), &hold, state.header.sim_time_s);
+        let m = measurement(&state);
+        let u = match baseline.command(&m, &sp) {
+            Ok(u) => u,
+            Err(e) => {
+                // The law refused (a measurement or setpoint outside its range): answer with the
+                // last command so the plant is not left waiting, and say why once.
+                if report.law_errors == 0 {
+                    eprintln!(
+                        "gtm-controller {id}: t = {:.3} s: {e}; holding the last command",
+                        state.header.sim_time_s
+                    );
+                }
+                report.law_errors += 1;
+                last_command
+            }
+        };
+        last_command = u;
+        sequence += 1;
+        let mut c = Command {
+            answers_state: state.header.sequence,
+            state_received_ns: received_ns,
+            controller_id: id,
+            epoch,
+            controls: u.to_array(),
+            ..Command::default()
+        };
+        c.header = schemas::wire::SampleHeader {
+            sequence,
+            sent_ns: monotonic_ns(),
+            sim_time_s: state.header.sim_time_s,
+        };
+        ports.commands.send(&c)?;
+        report.commands_sent += 1;
+        track(&mut report, &state, &sp, baseline.shaped_bank()[0], &u, args.log_every);
+        status.state = controller_state::ACTIVE;
+        publish_status(&ports, &mut status, &report, &state, &sp)?;
+        if state.flags & plant_flags::FINISHED != 0 {
+            report.ending = Some(Ending::Finished);
+            break;
+        }
+        let Some(next) = next_state(&ports, silence, state.header.sequence, &mut report)? else {
+            report.ending =
+                Some(if services::termination_requested() { Ending::Signal } else { Ending::PlantSilent });
+            break;
+        };
+        if (next.authority_epoch, next.authority_controller) > (epoch, id) {
+            report.ending = Some(Ending::LostAuthority);
+            status.state = controller_state::LOST_AUTHORITY;
+            publish_status(&ports, &mut status, &report, &next, &sp)?;
+            break;
+        }
+        if next.applied_command_sequence == 0 && next.flags & plant_flags::FAILSAFE != 0 {
+            // The plant held its failsafe: start again from what it applied.
+            hold = start_bumpless(baseline, &next, profile.as_ref()).unwrap_or(hold);
+        }
+        state = next;
+    }
+    status.state = controller_state::STOPPED;
+    publish_status(
+        &ports,
+        &mut status,
+        &report,
+        &state,
+        &setpoint(profile.as_ref(), &hold, state.header.sim_time_s),
+    )?;
+    report.sim_time_s = state.header.sim_time_s;
+    Ok(report)
+}
+
+/// Waits up to `wait_s` for a valid reference profile.
+fn wait_for_profile(
+    ports: &Ports,
+    wait_s: f64,
+    report: &mut ControllerReport,
+) -> Result<Option<ReferenceProfile>, ControllerError> {
+    let give_up = Instant::now() + Duration::from_secs_f64(wait_s);
+    loop {
+        if let Some(p) = take_profile(ports, report)? {
+            return Ok(Some(p));
+        }
+        if Instant::now() >= give_up || services::termination_requested() {
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+        ports.reference.refresh();
+    }
+}
+
+/// The newest valid profile queued, if any; invalid ones are counted and dropped.
+fn take_profile(
+    ports: &Ports,
+    report: &mut ControllerReport,
+) -> Result<Option<ReferenceProfile>, ControllerError> {
+    let mut newest = None;
+    while let Some(p) = ports.reference.try_receive()? {
+        if p.check().is_ok() {
+            report.profiles += 1;
+            newest = Some(p);
+        } else {
+            report.bad_profiles += 1;
+        }
+    }
+    Ok(newest)
+}
+
+/// The newest valid state newer than `after`, waiting on the state event up to `silence`.
+fn next_state(
+    ports: &Ports,
+    silence: Duration,
+    after: u64,
+    report: &mut ControllerReport,
+) -> Result<Option<PlantState>, ControllerError> {
+    let give_up = Instant::now() + silence;
+    loop {
+        let mut newest: Option<PlantState> = None;
+        ports.states.acknowledge()?;
+        while let Some(s) = ports.states.try_receive()? {
+            report.states_received += 1;
+            if s.check().is_err() {
+                report.bad_states += 1;
+            } else if s.header.sequence > after
+                && newest.is_none_or(|n| s.header.sequence > n.header.sequence)
+            {
+                newest = Some(s);
+            }
+        }
+        if newest.is_some() {
+            return Ok(newest);
+        }
+        let now = Instant::now();
+        if now >= give_up || services::termination_requested() {
+            return Ok(None);
+        }
+        if !ports.states.wait(POLL.min(give_up - now))? {
+            ports.states.refresh();
+        }
+    }
+}
+
+/// The measurement the law reads from a (checked) state sample.
+pub fn measurement(s: &PlantState) -> Measurement {
+    let mut modal_amplitudes = [0.0; MODES];
+    let mut modal_rates = [0.0; MODES];
+    let n = (s.n_modes as usize).min(MODES);
+    modal_amplitudes[..n].copy_from_slice(&s.modal_amplitude[..n]);
+    modal_rates[..n].copy_from_slice(&s.modal_rate[..n]);
+    Measurement {
+        time_s: s.header.sim_time_s,
+        position_ned_m: s.position_ned_m,
+        euler_rad: s.euler_rad,
+        body_velocity_m_s: s.body_velocity_m_s,
+        body_rates_rad_s: s.body_rates_rad_s,
+        modal_amplitudes,
+        modal_rates,
+        airspeed_m_s: Some(s.airspeed_m_s),
+    }
+}
+
+fn law_setpoint(p: ProfileSetpoint) -> Setpoint {
+    Setpoint {
+        theta_rad: p.theta_rad,
+        phi_rad: p.phi_rad,
+        airspeed_m_s: p.airspeed_m_s,
+        altitude_m: p.altitude_m,
+    }
+}
+
+/// The setpoint at `t`: the profile's, or the hold captured at start.
+fn setpoint(profile: Option<&ReferenceProfile>, hold: &Setpoint, t: f64) -> Setpoint {
+    profile.and_then(|p| p.at(t)).map(law_setpoint).unwrap_or(*hold)
+}
+
+/// Initializes the law from the plant's last applied command; returns the hold setpoint used
+/// until a profile arrives.
+fn start_bumpless(
+    baseline: &mut Baseline,
+    s: &PlantState,
+    profile: Option<&ReferenceProfile>,
+) -> Result<Setpoint, crate::CommandError> {
+    let m = measurement(s);
+    let last = Controls::from_array(s.applied_controls);
+    match profile.and_then(|p| p.at(s.header.sim_time_s)) {
+        Some(sp) => {
+            let sp = law_setpoint(sp);
+            baseline.reset_from_with(&m, &sp, &last)?;
+            Ok(sp)
+        }
+        None => baseline.reset_from(&m, &last),
+    }
+}
+
+fn errors(s: &PlantState, sp: &Setpoint) -> [f64; 4] {
+    [
+        s.euler_rad[1] - sp.theta_rad,
+        s.euler_rad[0] - sp.phi_rad,
+        s.airspeed_m_s - sp.airspeed_m_s,
+        s.altitude_m - sp.altitude_m,
+    ]
+}
+
+fn track(
+    report: &mut ControllerReport,
+    s: &PlantState,
+    sp: &Setpoint,
+    phi_cmd: f64,
+    u: &Controls,
+    log_every: u64,
+) {
+    let [a, b, c, d] = errors(s, sp);
+    let e = [a, b, c, d, s.euler_rad[0] - phi_cmd];
+    let dt = if report.commands_sent <= 1 { 0.0 } else { s.header.sim_time_s - report.sim_time_s };
+    for (i, error) in e.iter().enumerate() {
+        report.integral_squared_error[i] += error * error * dt.max(0.0);
+        report.peak_error[i] = report.peak_error[i].max(error.abs());
+    }
+    report.sim_time_s = s.header.sim_time_s;
+    if (report.commands_sent - 1).is_multiple_of(log_every) {
+        let u = u.to_array();
+        report.log.push([
+            s.header.sim_time_s,
+            sp.theta_rad,
+            sp.phi_rad,
+            sp.airspeed_m_s,
+            sp.altitude_m,
+            phi_cmd,
+            s.euler_rad[1],
+            s.euler_rad[0],
+            s.airspeed_m_s,
+            s.altitude_m,
+            u[0],
+            u[1],
+            u[2],
+            u[3],
+        ]);
+    }
+}
+
+fn publish_status(
+    ports: &Ports,
+    status: &mut ControllerStatus,
+    report: &ControllerReport,
+    s: &PlantState,
+    sp: &Setpoint,
+) -> Result<(), ControllerError> {
+    status.header.sequence += 1;
+    status.header.sim_time_s = s.header.sim_time_s;
+    status.commands_sent = report.commands_sent;
+    status.states_received = report.states_received;
+    status.tracking_error = errors(s, sp);
+    status.header.sent_ns = monotonic_ns();
+    ports.status.send(status)?;
+    Ok(())
+}
+
+fn print_report(id: u32, r: &ControllerReport) {
+    let rms = |i: usize| (r.integral_squared_error[i] / r.sim_time_s.max(1e-9)).sqrt();
+    eprintln!(
+        "gtm-controller {id}: {:?} after {:.2} s: {} commands, {} states received ({} refused), {} profile(s)",
+        r.ending.unwrap_or(Ending::Signal),
+        r.sim_time_s,
+        r.commands_sent,
+        r.states_received,
+        r.bad_states,
+        r.profiles
+    );
+    eprintln!(
+        "  RMS tracking error: pitch {:.3}°, bank {:.3}° ({:.3}° against the shaped command), airspeed {:.3} m/s, altitude {:.2} m",
+        rms(0).to_degrees(),
+        rms(1).to_degrees(),
+        rms(4).to_degrees(),
+        rms(2),
+        rms(3)
+    );
+}
+
+/// The report as JSON (`controller_summary.json`).
+pub fn summary_json(r: &ControllerReport) -> serde_json::Value {
+    let t = r.sim_time_s.max(1e-9);
+    let rms: Vec<f64> = r.integral_squared_error.iter().map(|e| (e / t).sqrt()).collect();
+    serde_json::json!({
+        "ending": format!("{:?}", r.ending.unwrap_or(Ending::Signal)),
+        "sim_time_s": r.sim_time_s,
+        "commands_sent": r.commands_sent,
+        "states_received": r.states_received,
+        "bad_states": r.bad_states,
+        "bad_profiles": r.bad_profiles,
+        "profiles": r.profiles,
+        "law_errors": r.law_errors,
+        "tracking": {
+            "quantities": ["theta_rad", "phi_rad", "airspeed_m_s", "altitude_m", "phi_vs_shaped_command_rad"],
+            "integral_squared_error": r.integral_squared_error,
+            "rms_error": rms,
+            "peak_error": r.peak_error,
+        },
+    })
+}
+
+fn write_outputs(out: &Path, r: &ControllerReport) -> Result<(), ControllerError> {
+    let fail = |e: std::io::Error, p: &Path| ControllerError::Output(format!("{}: {e}", p.display()));
+    std::fs::create_dir_all(out).map_err(|e| fail(e, out))?;
+    let log = plant::sim::Log {
+        columns: LOG_COLUMNS.iter().map(|c| c.to_string()).collect(),
+        rows: r.log.iter().map(|row| row.to_vec()).collect(),
+    };
+    let path = out.join("controller.csv");
+    std::fs::write(&path, log.to_csv()).map_err(|e| fail(e, &path))?;
+    let path = out.join("controller_summary.json");
+    let text = serde_json::to_string_pretty(&summary_json(r)).unwrap_or_default() + "\n";
+    std::fs::write(&path, text).map_err(|e| fail(e, &path))
+}

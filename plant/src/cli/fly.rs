@@ -1,0 +1,244 @@
+//! `gtm fly`: the main job. Starts the controller and plant processes (siblings of the `gtm`
+//! executable) in a fresh iceoryx2 domain, publishes the scenario's reference profile, flies
+//! the scenario closed loop (real time by default, `--lockstep` as fast as possible), reaps the
+//! children, and prints and writes the summary with plots.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as Process, ExitStatus};
+use std::time::{Duration, Instant};
+
+use schemas::services;
+use schemas::wire::SampleHeader;
+
+use super::CliError;
+use crate::process::load_flight;
+use crate::sim::{self, Log};
+
+/// What `gtm fly` is asked.
+#[derive(Clone, Debug)]
+pub struct FlyArgs {
+    /// Flight scenario; the built-in 60 s flight when absent.
+    pub scenario: Option<PathBuf>,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Lockstep instead of real time.
+    pub lockstep: bool,
+    /// iceoryx2 domain; a fresh one per run when absent.
+    pub prefix: Option<String>,
+    /// Write plots.
+    pub plots: bool,
+}
+
+fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
+    CliError::Output { path: what.to_string(), reason: reason.to_string() }
+}
+
+/// The executable `name` beside the running one.
+fn sibling(name: &str) -> Result<PathBuf, CliError> {
+    let exe = std::env::current_exe().map_err(|e| fail("gtm", format!("cannot locate itself: {e}")))?;
+    let path = exe.with_file_name(name);
+    if path.is_file() {
+        Ok(path)
+    } else {
+        Err(fail(
+            &path.display().to_string(),
+            format!(
+                "{name} is missing beside gtm; build every process with `cargo build --release --workspace`"
+            ),
+        ))
+    }
+}
+
+/// Children, killed and reaped if the supervisor returns early.
+struct Children(Vec<(&'static str, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Flies the scenario; returns the printed summary.
+pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
+    let (scenario, source, base) = load_flight(args.scenario.as_deref()).map_err(CliError::Sim)?;
+    let prepared = sim::prepare(scenario, &source, &base).map_err(CliError::Sim)?;
+    let plant_exe = sibling("gtm-plant")?;
+    let controller_exe = sibling("gtm-controller")?;
+    std::fs::create_dir_all(&args.out).map_err(|e| fail(&args.out.display().to_string(), e))?;
+    let prefix = args.prefix.clone().unwrap_or_else(|| format!("gtm_fly_{}", std::process::id()));
+    let ipc = |e: services::IpcError| fail("iceoryx2", e);
+    services::remove_dead_nodes(&prefix).map_err(ipc)?;
+    let node = services::node(&prefix, "gtm-fly").map_err(ipc)?;
+    let reference = services::reference_sender(&node).map_err(ipc)?;
+    let status = services::plant_status_receiver(&node).map_err(ipc)?;
+    let mut profile =
+        prepared.scenario.reference_profile(prepared.trim.theta_rad, prepared.trim.airspeed_m_s);
+    profile.header = SampleHeader { sequence: 1, sent_ns: schemas::monotonic_ns(), sim_time_s: 0.0 };
+    reference.send(&profile).map_err(ipc)?;
+    let mode = if args.lockstep { "lockstep" } else { "realtime" };
+    let common = |exe: &Path| {
+        let mut p = Process::new(exe);
+        p.arg("--prefix").arg(&prefix).arg("--out").arg(&args.out).arg("--quiet");
+        if let Some(s) = &args.scenario {
+            p.arg("--scenario").arg(s);
+        }
+        p
+    };
+    let started = Instant::now();
+    let mut children = Children(Vec::new());
+    let controller = common(&controller_exe).args(["--reference-wait", "10"]).spawn();
+    children
+        .0
+        .push(("gtm-controller", controller.map_err(|e| fail(&controller_exe.display().to_string(), e))?));
+    let plant = common(&plant_exe).args(["--mode", mode]).spawn();
+    children.0.push(("gtm-plant", plant.map_err(|e| fail(&plant_exe.display().to_string(), e))?));
+    eprintln!(
+        "gtm fly: {} ({mode}, {:.0} s) in iceoryx2 domain '{prefix}'",
+        prepared.scenario.name, prepared.scenario.duration_s
+    );
+    let statuses = supervise(&mut children, &reference, &status, prepared.scenario.duration_s)?;
+    let wall = started.elapsed().as_secs_f64();
+    for ((name, _), code) in children.0.iter().zip(&statuses) {
+        if !code.success() {
+            return Err(fail(name, format!("exited with {code}")));
+        }
+    }
+    children.0.clear();
+    report(args, mode, &prefix, wall)
+}
+
+/// Waits for the children, refreshing the reference publisher (a late subscriber gets the
+/// profile from the history) and printing progress from the plant's status. When one child
+/// fails, the others are stopped with SIGTERM.
+fn supervise(
+    children: &mut Children,
+    reference: &services::Sender<schemas::wire::ReferenceProfile>,
+    status: &services::Receiver<schemas::wire::PlantStatus>,
+    duration_s: f64,
+) -> Result<Vec<ExitStatus>, CliError> {
+    let mut done: Vec<Option<ExitStatus>> = vec![None; children.0.len()];
+    let mut next_report = duration_s / 10.0;
+    let mut stopping: Option<Instant> = None;
+    while done.iter().any(Option::is_none) {
+        reference.refresh();
+        status.refresh();
+        while let Ok(Some(s)) = status.try_receive() {
+            if s.header.sim_time_s >= next_report {
+                eprint!("\r  t = {:5.1} s of {duration_s:.0} s", s.header.sim_time_s);
+                next_report += duration_s / 10.0;
+            }
+        }
+        for (k, (name, child)) in children.0.iter_mut().enumerate() {
+            if done[k].is_none() {
+                done[k] = child.try_wait().map_err(|e| fail(name, e))?;
+            }
+        }
+        let failed = done.iter().flatten().any(|s| !s.success());
+        let plant_done = done.last().is_some_and(Option::is_some);
+        if (failed || plant_done || services::termination_requested()) && stopping.is_none() {
+            stopping = Some(Instant::now());
+            if failed {
+                terminate_running(children, &done);
+            }
+        }
+        if stopping.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
+            terminate_running(children, &done);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    eprintln!();
+    Ok(done.into_iter().flatten().collect())
+}
+
+fn terminate_running(children: &Children, done: &[Option<ExitStatus>]) {
+    for ((_, child), d) in children.0.iter().zip(done) {
+        if d.is_none() {
+            // SAFETY: sending SIGTERM to a child we spawned and have not reaped yet.
+            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        }
+    }
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
+    serde_json::from_str(&text).map_err(|e| fail(&path.display().to_string(), e))
+}
+
+fn read_log(path: &Path) -> Result<Log, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
+    Log::from_csv(&text, &path.display().to_string()).map_err(|e| fail(&path.display().to_string(), e))
+}
+
+/// The combined summary: printed, and written as `fly_summary.json`; plots from the logs.
+fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String, CliError> {
+    let plant = read_json(&args.out.join("plant_summary.json"))?;
+    let controller = read_json(&args.out.join("controller_summary.json"))?;
+    let f = |v: &serde_json::Value, path: &[&str]| {
+        path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or(f64::NAN)
+    };
+    let rms = |k: usize| controller["tracking"]["rms_error"][k].as_f64().unwrap_or(f64::NAN);
+    let peak = |k: usize| controller["tracking"]["peak_error"][k].as_f64().unwrap_or(f64::NAN);
+    let mut t = String::new();
+    let _ = writeln!(t, "closed-loop flight ({mode}) in domain '{prefix}'");
+    let _ = writeln!(
+        t,
+        "simulated      {:.2} s in {:.2} s of stepping ({:.1}x real time); {wall:.1} s in all",
+        f(&plant, &["sim_time_s"]),
+        f(&plant, &["wall_time_s"]),
+        f(&plant, &["real_time_factor"])
+    );
+    let _ = writeln!(t, "tracking       RMS (peak) error against the reference");
+    let _ = writeln!(t, "  pitch        {:.3}° ({:.3}°)", rms(0).to_degrees(), peak(0).to_degrees());
+    let _ = writeln!(t, "  bank         {:.3}° ({:.3}°)", rms(1).to_degrees(), peak(1).to_degrees());
+    let _ = writeln!(
+        t,
+        "    shaped     {:.3}° ({:.3}°) against the law's shaped bank command",
+        rms(4).to_degrees(),
+        peak(4).to_degrees()
+    );
+    let _ = writeln!(t, "  airspeed     {:.3} m/s ({:.3} m/s)", rms(2), peak(2));
+    let _ = writeln!(t, "  altitude     {:.2} m ({:.2} m)", rms(3), peak(3));
+    let q = |name: &str| {
+        format!(
+            "p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
+            f(&plant, &[name, "p50"]),
+            f(&plant, &[name, "p99"]),
+            f(&plant, &[name, "p999"])
+        )
+    };
+    let _ = writeln!(t, "round trip     state→command→plant: {}", q("round_trip_us"));
+    let _ = writeln!(t, "  hops         plant→controller {}", q("plant_to_controller_us"));
+    let _ = writeln!(t, "               controller compute {}", q("controller_compute_us"));
+    let _ = writeln!(t, "               controller→plant {}", q("controller_to_plant_us"));
+    let _ = writeln!(
+        t,
+        "deadlines      {} steps: {} late, {} missing, {} overruns (miss ratio {:.4}); failsafe episodes {}",
+        f(&plant, &["steps"]),
+        f(&plant, &["late_commands"]),
+        f(&plant, &["missing_commands"]),
+        f(&plant, &["overruns"]),
+        f(&plant, &["deadline_miss_ratio"]),
+        f(&plant, &["failsafe_episodes"])
+    );
+    let _ = writeln!(t, "rejected       {}", plant["rejected"]);
+    let combined =
+        serde_json::json!({"mode": mode, "prefix": prefix, "plant": plant, "controller": controller});
+    let path = args.out.join("fly_summary.json");
+    let text = serde_json::to_string_pretty(&combined).unwrap_or_default() + "\n";
+    std::fs::write(&path, text).map_err(|e| fail(&path.display().to_string(), e))?;
+    let mut files = vec!["log.csv", "controller.csv", "fly_summary.json"];
+    if args.plots {
+        crate::plot::time_histories(
+            &read_log(&args.out.join("log.csv"))?,
+            &args.out.join("time_histories.svg"),
+        )?;
+        crate::plot::tracking(&read_log(&args.out.join("controller.csv"))?, &args.out.join("tracking.svg"))?;
+        files.extend(["time_histories.svg", "tracking.svg"]);
+    }
+    let _ = writeln!(t, "wrote          {} in {}", files.join(", "), args.out.display());
+    Ok(t)
+}

@@ -1,0 +1,91 @@
+//! `gtm-plant`: command line of the plant process.
+//!
+//! Exit codes: 0 the flight finished (or was stopped by SIGINT/SIGTERM and shut down cleanly),
+//! 1 an error (printed, naming the file, field or service), 2 bad arguments.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use crate::process::{self, Mode, PlantError, PlantRun};
+use crate::sim;
+
+/// The flexible GTM plant process: publishes its state over iceoryx2 and integrates with the
+/// commands that answer it.
+#[derive(Debug, Parser)]
+#[command(name = "gtm-plant", version)]
+pub struct PlantArgs {
+    /// Flight scenario (TOML); the built-in 60 s flight when absent.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// iceoryx2 domain: the prefix of every shared-memory resource (processes must agree).
+    #[arg(long, default_value = "gtm")]
+    pub prefix: String,
+    /// Timing mode.
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Simulated duration, s (the scenario's when absent).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Directory for log.csv and plant_summary.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No progress or summary on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Parses the arguments, runs the plant and reports.
+pub fn main() -> ExitCode {
+    let args = match PlantArgs::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gtm-plant: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(args: &PlantArgs) -> Result<(), PlantError> {
+    let (scenario, source, base) = process::load_flight(args.scenario.as_deref())?;
+    let duration_s = match args.duration {
+        Some(d) if d.is_finite() && d > 0.0 => d,
+        Some(d) => {
+            return Err(PlantError::Output(format!("--duration {d}: must be a positive number of seconds")))
+        }
+        None => scenario.duration_s,
+    };
+    let prepared = sim::prepare(scenario, &source, &base)?;
+    let report = process::run(&PlantRun {
+        prepared: &prepared,
+        prefix: &args.prefix,
+        mode: args.mode,
+        duration_s,
+        verbose: !args.quiet,
+    })?;
+    if !args.quiet {
+        process::print_summary(&report, args.mode);
+    }
+    if let Some(out) = &args.out {
+        write_outputs(out, &report, args.mode)?;
+    }
+    Ok(())
+}
+
+fn write_outputs(out: &std::path::Path, report: &process::PlantReport, mode: Mode) -> Result<(), PlantError> {
+    let fail = |e: std::io::Error, p: &std::path::Path| PlantError::Output(format!("{}: {e}", p.display()));
+    std::fs::create_dir_all(out).map_err(|e| fail(e, out))?;
+    let log = out.join("log.csv");
+    std::fs::write(&log, report.log.to_csv()).map_err(|e| fail(e, &log))?;
+    let summary = out.join("plant_summary.json");
+    let text = serde_json::to_string_pretty(&process::summary_json(report, mode)).unwrap_or_default();
+    std::fs::write(&summary, text + "\n").map_err(|e| fail(e, &summary))
+}

@@ -1,0 +1,638 @@
+//! The plant process `gtm-plant` (SYSTEM.md "Timing modes of the plant"): the multi-rate
+//! simulator behind iceoryx2 services. Each step it publishes the state, obtains the command
+//! that answers it, and integrates one macro step.
+//!
+//! - **lockstep**: publish state k, wait (woken by the command event, never spinning) for the
+//!   valid command answering k or the lockstep timeout, integrate to k + 1. Deterministic: the
+//!   log holds only simulation quantities, so two runs with the same inputs are bit-identical.
+//! - **real time**: steps at absolute wall-clock deadlines t₀ + k/f; between deadlines the
+//!   plant sleeps on the command event and takes every valid command that arrives; at the
+//!   deadline it integrates with the freshest one. The clock starts when the first command
+//!   arrives (a controller designing its law at start-up is not a missed deadline).
+//!
+//! Commands pass the [`gate::CommandGate`] first. Without a valid command for the failsafe
+//! timeout (real time) or the lockstep timeout, the plant holds the failsafe command (trim, or
+//! the last valid one) and flags FAILSAFE until a valid command arrives.
+
+pub mod gate;
+pub mod stats;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use nalgebra::{DMatrix, DVector};
+use schemas::config::{FailsafeHold, PlantRuntime};
+use schemas::monotonic_ns;
+use schemas::services::{self, IpcError};
+use schemas::wire::{
+    plant_flags, reject, Command, PlantState, PlantStatus, MAX_BEAMS, MAX_ELASTIC, MAX_MODES,
+};
+
+use crate::dynamics::{flight_data, ControlLimits, Controls, Environment, RigidState, Scratch, StateLayout};
+use crate::integrate::{Handoff, MultiRate, MultiRateOptions};
+use crate::modal::vacuum_modes;
+use crate::sim::inputs::controls_at;
+use crate::sim::scenario::Scenario;
+use crate::sim::{self, Prepared, SimError};
+use gate::CommandGate;
+use stats::Stats;
+
+/// The built-in 60 s flight: trim, a pitch doublet, a 30° bank turn and back.
+pub const DEFAULT_FLIGHT: &str = include_str!("../../scenarios/flight.toml");
+
+/// How long a lockstep plant waits on the command event before re-announcing its state (for a
+/// controller that connected after the state was sent).
+const REANNOUNCE: Duration = Duration::from_millis(20);
+
+/// Timing mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Wait for the answer to every state; deterministic, as fast as possible.
+    Lockstep,
+    /// Paced by wall-clock deadlines at the coupling rate.
+    Realtime,
+}
+
+impl Mode {
+    /// The code carried in [`PlantStatus::mode`].
+    pub fn code(self) -> u32 {
+        match self {
+            Self::Lockstep => 1,
+            Self::Realtime => 2,
+        }
+    }
+}
+
+/// Why the plant process stopped with an error.
+#[derive(Debug)]
+pub enum PlantError {
+    /// Scenario, model, trim or integrator.
+    Sim(SimError),
+    /// Shared memory.
+    Ipc(IpcError),
+    /// Writing the outputs.
+    Output(String),
+    /// A model the wire format cannot carry.
+    Capacity(String),
+}
+
+impl fmt::Display for PlantError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Sim(e) => write!(f, "{e}"),
+            Self::Ipc(e) => write!(f, "{e}"),
+            Self::Output(e) => write!(f, "{e}"),
+            Self::Capacity(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for PlantError {}
+
+impl From<IpcError> for PlantError {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+impl From<SimError> for PlantError {
+    fn from(e: SimError) -> Self {
+        Self::Sim(e)
+    }
+}
+
+/// Loads a flight scenario: the file, or the built-in flight.
+pub fn load_flight(path: Option<&Path>) -> Result<(Scenario, String, PathBuf), SimError> {
+    match path {
+        Some(p) => {
+            let scenario = Scenario::from_file(p)?;
+            let base = p.parent().map(Path::to_path_buf).unwrap_or_default();
+            Ok((scenario, p.display().to_string(), base))
+        }
+        None => {
+            let source = "built-in flight.toml";
+            Ok((Scenario::from_toml_str(DEFAULT_FLIGHT, source)?, source.to_string(), PathBuf::from(".")))
+        }
+    }
+}
+
+/// What a finished plant run reports.
+pub struct PlantReport {
+    /// Counters and latencies.
+    pub stats: Stats,
+    /// Command gate (rejections, authority).
+    pub gate: CommandGate,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall time of the stepping loop, s.
+    pub wall_time_s: f64,
+    /// Stopped by SIGINT/SIGTERM before the end.
+    pub interrupted: bool,
+    /// The decimated log (same columns as `gtm sim`).
+    pub log: sim::Log,
+    /// ω·h of the stiffest mode at the macro and elastic step.
+    pub omega_h: (f64, f64),
+}
+
+/// Settings of one plant run.
+pub struct PlantRun<'a> {
+    /// The prepared scenario.
+    pub prepared: &'a Prepared,
+    /// iceoryx2 domain.
+    pub prefix: &'a str,
+    /// Timing mode.
+    pub mode: Mode,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Print progress and the summary.
+    pub verbose: bool,
+}
+
+/// The loop's working set: ports, integrator, gate, statistics, the sample being built.
+struct Plant<'a> {
+    p: &'a Prepared,
+    runtime: PlantRuntime,
+    mode: Mode,
+    env: Environment<'a>,
+    state_tx: services::Sender<PlantState>,
+    command_rx: services::Receiver<Command>,
+    status_tx: services::Sender<PlantStatus>,
+    gate: CommandGate,
+    stats: Stats,
+    scratch: Scratch,
+    projection: DMatrix<f64>,
+    sample: Box<PlantState>,
+    status: Box<PlantStatus>,
+    /// Sequence and send time of the state in force.
+    published: (u64, u64),
+    /// Newest state answered by an accepted command.
+    answered: u64,
+    /// The freshest accepted command and when it arrived.
+    latest: Option<(Command, Instant)>,
+    last_valid: Controls,
+    failsafe: bool,
+    applied: (Controls, u64),
+    ranges: [[f64; 2]; 4],
+}
+
+/// Runs the plant in its own node of domain `prefix` until the scenario's end or SIGINT/SIGTERM.
+pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
+    let p = run.prepared;
+    check_capacity(p)?;
+    let cleaned = services::remove_dead_nodes(run.prefix)?;
+    if cleaned > 0 && run.verbose {
+        eprintln!(
+            "gtm-plant: removed the stale resources of {cleaned} dead node(s) in domain '{}'",
+            run.prefix
+        );
+    }
+    let node = services::node(run.prefix, "gtm-plant")?;
+    let env = Environment { wind: Some(&p.wind), ..Environment::default() };
+    let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(crate::model::ModelError::Modal(e)))?;
+    let projection = sim::modal_projection(&p.model, &modes);
+    let runtime = p.scenario.plant;
+    let ranges =
+        runtime.limits.map(|l| l.ranges()).unwrap_or_else(|| model_ranges(&ControlLimits::default()));
+    let mut plant = Plant {
+        p,
+        runtime,
+        mode: run.mode,
+        env,
+        state_tx: services::plant_state_sender(&node)?,
+        command_rx: services::command_receiver(&node, true)?,
+        status_tx: services::plant_status_sender(&node)?,
+        gate: CommandGate::new(ranges),
+        stats: Stats::default(),
+        scratch: Scratch::new(&p.model),
+        projection,
+        sample: Box::default(),
+        status: Box::default(),
+        published: (0, 0),
+        answered: 0,
+        latest: None,
+        last_valid: p.trim.controls,
+        failsafe: false,
+        applied: (p.trim.controls, 0),
+        ranges,
+    };
+    plant.fly(run)
+}
+
+fn model_ranges(l: &ControlLimits) -> [[f64; 2]; 4] {
+    [l.thrust_n, l.aileron_rad, l.elevator_rad, l.rudder_rad]
+}
+
+fn check_capacity(p: &Prepared) -> Result<(), PlantError> {
+    let (n_e, beams) = (p.model.n_e(), p.model.sensors.len());
+    if n_e > MAX_ELASTIC || beams > MAX_BEAMS {
+        return Err(PlantError::Capacity(format!(
+            "the model has {n_e} elastic coordinates and {beams} beams; a state sample carries at most \
+             {MAX_ELASTIC} and {MAX_BEAMS}"
+        )));
+    }
+    Ok(())
+}
+
+impl Plant<'_> {
+    fn fly(&mut self, run: &PlantRun) -> Result<PlantReport, PlantError> {
+        let p = self.p;
+        let model = &p.model;
+        let x0 = sim::initial_state(p);
+        let options = MultiRateOptions {
+            coupling_rate_hz: p.scenario.integrator.coupling_rate_hz,
+            elastic_substeps: p.scenario.integrator.elastic_substeps,
+            handoff: match self.mode {
+                Mode::Lockstep => Handoff::THROUGHPUT,
+                Mode::Realtime => Handoff::PACED,
+            },
+        };
+        let mut integrator =
+            MultiRate::new(model, &x0, &p.trim.controls, &self.env, options).map_err(SimError::Integrator)?;
+        let period = 1.0 / options.coupling_rate_hz;
+        let steps = (run.duration_s / period).round() as u64;
+        let log_every = ((options.coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
+        let status_every = ((options.coupling_rate_hz / self.runtime.status_rate_hz).round() as u64).max(1);
+        let columns = sim::log_columns(model);
+        let mut rows = Vec::with_capacity(columns.len() * (steps / log_every + 2) as usize);
+        let mut interrupted = false;
+        self.publish_state(0, integrator.state(), 0.0, 0)?;
+        let mut clock: Option<Instant> = None;
+        // The wall time counts from the first answer (not the controller's start-up).
+        let mut started: Option<Instant> = None;
+        let mut k = 0;
+        while k < steps {
+            let t = k as f64 * period;
+            let misses_before = self.stats.late_commands + self.stats.missing_commands;
+            let command = match (self.mode, clock) {
+                (Mode::Realtime, Some(t0)) => {
+                    let deadline = t0 + Duration::from_secs_f64((k + 1) as f64 * period);
+                    self.obtain_realtime(deadline)?
+                }
+                _ => {
+                    let c = self.obtain_lockstep()?;
+                    if self.mode == Mode::Realtime && c.is_some() {
+                        clock = Some(Instant::now() - Duration::from_secs_f64(period * k as f64));
+                    }
+                    if c.is_some() && started.is_none() {
+                        started = Some(Instant::now());
+                    }
+                    c
+                }
+            };
+            if services::termination_requested() {
+                interrupted = true;
+                break;
+            }
+            let computing = Instant::now();
+            let u = self.apply(command, t);
+            if k % log_every == 0 {
+                push_log_row(&mut rows, &self.sample, &u);
+            }
+            integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
+            self.stats.steps += 1;
+            k += 1;
+            let flags = if k == steps { plant_flags::FINISHED } else { 0 };
+            let published = self.publish_state(k, integrator.state(), k as f64 * period, flags)?;
+            self.stats.step_compute.record(published.duration_since(computing).as_nanos() as u64);
+            if let (Mode::Realtime, Some(t0)) = (self.mode, clock) {
+                let overrun = self.record_lateness(t0, k, period, published);
+                let commanded = self.stats.late_commands + self.stats.missing_commands;
+                if overrun || commanded > misses_before {
+                    self.stats.deadline_misses += 1;
+                }
+            }
+            if k % status_every == 0 {
+                self.publish_status(k as f64 * period, false)?;
+            }
+            if run.verbose && k % (steps / 20).max(1) == 0 {
+                eprint!("\rgtm-plant: {:5.1} s of {:.1} s", k as f64 * period, run.duration_s);
+            }
+        }
+        if steps > 0 && k == steps {
+            push_log_row(&mut rows, &self.sample, &self.applied.0);
+        }
+        if interrupted {
+            // Tell the controllers the flight is over.
+            self.sample.flags |= plant_flags::FINISHED;
+            self.sample.header.sequence += 1;
+            self.sample.header.sent_ns = monotonic_ns();
+            self.state_tx.send(&self.sample)?;
+        }
+        let wall = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
+        self.publish_status(k as f64 * period, true)?;
+        if run.verbose {
+            eprintln!();
+        }
+        let (omega_macro, omega_elastic) = integrator.stiffest_omega_h();
+        Ok(PlantReport {
+            stats: std::mem::take(&mut self.stats),
+            gate: self.gate.clone(),
+            sim_time_s: k as f64 * period,
+            wall_time_s: wall,
+            interrupted,
+            log: sim::Log {
+                columns: columns.clone(),
+                rows: rows.chunks(columns.len()).map(<[f64]>::to_vec).collect(),
+            },
+            omega_h: (omega_macro, omega_elastic),
+        })
+    }
+
+    /// Records how late state k was published; true for an overrun (more than half a period).
+    fn record_lateness(&mut self, t0: Instant, k: u64, period: f64, published: Instant) -> bool {
+        let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
+        let late = published.saturating_duration_since(deadline);
+        self.stats.step_lateness.record(late.as_nanos() as u64);
+        let overrun = late.as_secs_f64() > 0.5 * period;
+        self.stats.overruns += u64::from(overrun);
+        overrun
+    }
+
+    /// Lockstep: waits for the valid answer to the state in force (re-announcing it every
+    /// 20 ms for late subscribers) or the lockstep timeout.
+    fn obtain_lockstep(&mut self) -> Result<Option<Command>, PlantError> {
+        let give_up = Instant::now() + Duration::from_secs_f64(self.runtime.lockstep_timeout_s);
+        loop {
+            if self.drain()? {
+                return Ok(self.latest.map(|(c, _)| c));
+            }
+            let now = Instant::now();
+            if now >= give_up || services::termination_requested() {
+                self.stats.missing_commands += 1;
+                return Ok(None);
+            }
+            if !self.command_rx.wait(REANNOUNCE.min(give_up - now))? {
+                self.state_tx.refresh();
+                self.state_tx.notify()?;
+            }
+        }
+    }
+
+    /// Real time: sleeps on the command event until `deadline`, taking every valid command;
+    /// then the freshest one, unless none arrived within the failsafe timeout.
+    fn obtain_realtime(&mut self, deadline: Instant) -> Result<Option<Command>, PlantError> {
+        let mut answered_in_time = false;
+        loop {
+            answered_in_time |= self.drain()?;
+            let now = Instant::now();
+            if now >= deadline || services::termination_requested() {
+                self.stats.wake_lateness.record(now.saturating_duration_since(deadline).as_nanos() as u64);
+                break;
+            }
+            self.command_rx.wait(deadline - now)?;
+        }
+        let timeout = Duration::from_secs_f64(self.runtime.failsafe_timeout_s);
+        match self.latest {
+            Some((c, at)) if at.elapsed() <= timeout => {
+                if !answered_in_time {
+                    self.stats.late_commands += 1;
+                }
+                Ok(Some(c))
+            }
+            _ => {
+                self.stats.missing_commands += 1;
+                Ok(None)
+            }
+        }
+    }
+
+    /// Takes every queued command through the gate; true when one answers the state in force.
+    fn drain(&mut self) -> Result<bool, PlantError> {
+        let mut answered_current = false;
+        self.command_rx.acknowledge()?;
+        while let Some(c) = self.command_rx.try_receive()? {
+            let received = monotonic_ns();
+            let (seq, sent) = self.published;
+            let Some(accepted) = self.gate.judge(&c, seq, self.answered) else { continue };
+            if accepted.answers_state == seq && self.answered < seq {
+                self.record_hops(&accepted, sent, received);
+            }
+            answered_current |= accepted.answers_state == seq;
+            self.answered = accepted.answers_state;
+            self.latest = Some((accepted, Instant::now()));
+        }
+        Ok(answered_current)
+    }
+
+    fn record_hops(&mut self, c: &Command, state_sent: u64, received: u64) {
+        let s = &mut self.stats;
+        s.round_trip.record(received.saturating_sub(state_sent));
+        s.plant_to_controller.record(c.state_received_ns.saturating_sub(state_sent));
+        s.controller_compute.record(c.header.sent_ns.saturating_sub(c.state_received_ns));
+        s.controller_to_plant.record(received.saturating_sub(c.header.sent_ns));
+    }
+
+    /// The controls for the step from `t`: the command (or the failsafe hold) plus the
+    /// scenario's open-loop inputs, clamped to the limits.
+    fn apply(&mut self, command: Option<Command>, t: f64) -> Controls {
+        let base = match command {
+            Some(c) => {
+                self.failsafe = false;
+                self.last_valid = Controls::from_array(c.controls);
+                self.stats.commands_applied += 1;
+                self.applied.1 = c.header.sequence;
+                self.last_valid
+            }
+            None => {
+                if !self.failsafe {
+                    self.failsafe = true;
+                    self.stats.failsafe_episodes += 1;
+                }
+                self.applied.1 = 0;
+                match self.runtime.failsafe_hold {
+                    FailsafeHold::Trim => self.p.trim.controls,
+                    FailsafeHold::Last => self.last_valid,
+                }
+            }
+        };
+        let trim = self.p.trim.controls.to_array();
+        let open_loop = controls_at(&self.p.trim.controls, &self.p.inputs, t).to_array();
+        let mut u = base.to_array();
+        for (i, v) in u.iter_mut().enumerate() {
+            *v = (*v + open_loop[i] - trim[i]).clamp(self.ranges[i][0], self.ranges[i][1]);
+        }
+        self.applied.0 = Controls::from_array(u);
+        self.applied.0
+    }
+
+    /// Fills and publishes the state sample of step `k`; returns when it was sent.
+    fn publish_state(&mut self, k: u64, x: &DVector<f64>, t: f64, flags: u32) -> Result<Instant, PlantError> {
+        self.fill_sample(x, t)?;
+        let s = &mut self.sample;
+        s.header.sequence = k + 1;
+        s.flags = flags
+            | if self.failsafe { plant_flags::FAILSAFE } else { 0 }
+            | if self.mode == Mode::Lockstep { plant_flags::LOCKSTEP } else { 0 };
+        let (epoch, id) = self.gate.authority().unwrap_or((0, 0));
+        (s.authority_epoch, s.authority_controller) = (epoch, id);
+        s.applied_command_sequence = self.applied.1;
+        s.applied_controls = self.applied.0.to_array();
+        s.header.sent_ns = monotonic_ns();
+        let sent = Instant::now();
+        self.state_tx.send(s)?;
+        self.published = (k + 1, s.header.sent_ns);
+        Ok(sent)
+    }
+
+    /// The state's quantities (allocation-free).
+    fn fill_sample(&mut self, x: &DVector<f64>, t: f64) -> Result<(), PlantError> {
+        let model = &self.p.model;
+        let air = flight_data(model, x, &self.applied.0, &self.env, t, &mut self.scratch)
+            .map_err(SimError::Dynamics)?;
+        let layout = StateLayout::of(model);
+        let r = RigidState::of(&layout, x);
+        let s = &mut self.sample;
+        s.header.sim_time_s = t;
+        s.position_ned_m = r.position.into();
+        s.euler_rad = r.euler.into();
+        s.body_velocity_m_s = r.v.into();
+        s.body_rates_rad_s = r.omega.into();
+        s.specific_force_m_s2 = air.specific_force_m_s2.into();
+        s.airspeed_m_s = air.airspeed_m_s;
+        s.alpha_rad = air.alpha_rad;
+        s.beta_rad = air.beta_rad;
+        s.mach = air.mach;
+        s.altitude_m = -r.position.z;
+        s.load_factor = air.load_factor;
+        let n_e = layout.n_e;
+        let q = &x.as_slice()[StateLayout::ELASTIC..StateLayout::ELASTIC + n_e];
+        let q_dot = &x.as_slice()[layout.elastic_rate()..layout.elastic_rate() + n_e];
+        s.n_elastic = n_e as u32;
+        s.elastic[..n_e].copy_from_slice(q);
+        s.elastic_rate[..n_e].copy_from_slice(q_dot);
+        let n_modes = self.projection.nrows().min(MAX_MODES);
+        s.n_modes = n_modes as u32;
+        for i in 0..n_modes {
+            let row = self.projection.row(i);
+            s.modal_amplitude[i] = row.iter().zip(q.iter()).map(|(a, b)| a * b).sum();
+            s.modal_rate[i] = row.iter().zip(q_dot.iter()).map(|(a, b)| a * b).sum();
+        }
+        s.n_beams = model.sensors.len() as u32;
+        for (i, sensor) in model.sensors.iter().enumerate() {
+            s.tip_deflection_m[i] = sensor.tip_deflection_of(q);
+            s.root_bending_moment_nm[i] = sensor.root_bending_moment_of(q);
+        }
+        Ok(())
+    }
+
+    fn publish_status(&mut self, t: f64, finished: bool) -> Result<(), PlantError> {
+        let s = &mut self.status;
+        s.header.sequence += 1;
+        s.header.sim_time_s = t;
+        s.mode = self.mode.code();
+        s.flags = if self.failsafe { plant_flags::FAILSAFE } else { 0 }
+            | if finished { plant_flags::FINISHED } else { 0 }
+            | if self.mode == Mode::Lockstep { plant_flags::LOCKSTEP } else { 0 };
+        s.last_applied = self.applied.0.to_array();
+        s.last_applied_sequence = self.applied.1;
+        self.stats.fill(s);
+        self.gate.fill(s);
+        s.header.sent_ns = monotonic_ns();
+        self.status_tx.send(s)?;
+        Ok(())
+    }
+}
+
+/// One log row from the state sample and the controls applied from it (the columns of
+/// [`sim::log_columns`]).
+fn push_log_row(rows: &mut Vec<f64>, s: &PlantState, u: &Controls) {
+    rows.extend_from_slice(&[s.header.sim_time_s, s.position_ned_m[0], s.position_ned_m[1], s.altitude_m]);
+    rows.extend_from_slice(&s.euler_rad);
+    rows.extend_from_slice(&s.body_velocity_m_s);
+    rows.extend_from_slice(&s.body_rates_rad_s);
+    rows.extend_from_slice(&[s.alpha_rad, s.beta_rad, s.airspeed_m_s, s.mach, s.load_factor]);
+    rows.extend_from_slice(&u.to_array());
+    let beams = s.n_beams as usize;
+    rows.extend_from_slice(&s.tip_deflection_m[..beams]);
+    rows.extend_from_slice(&s.root_bending_moment_nm[..beams]);
+    rows.extend_from_slice(&s.modal_amplitude[..s.n_modes as usize]);
+}
+
+/// The run's summary as JSON (written as `plant_summary.json`).
+pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
+    let us = |q: [u64; 3]| serde_json::json!({"p50": q[0] as f64 / 1e3, "p99": q[1] as f64 / 1e3, "p999": q[2] as f64 / 1e3});
+    let s = &r.stats;
+    let rejected: serde_json::Map<String, serde_json::Value> = reject::NAMES
+        .iter()
+        .zip(r.gate.rejected)
+        .filter(|(name, _)| **name != "spare")
+        .map(|(name, n)| (name.to_string(), n.into()))
+        .collect();
+    serde_json::json!({
+        "mode": match mode { Mode::Lockstep => "lockstep", Mode::Realtime => "realtime" },
+        "sim_time_s": r.sim_time_s,
+        "wall_time_s": r.wall_time_s,
+        "real_time_factor": if r.wall_time_s > 0.0 { r.sim_time_s / r.wall_time_s } else { 0.0 },
+        "steps": s.steps,
+        "interrupted": r.interrupted,
+        "commands_applied": s.commands_applied,
+        "late_commands": s.late_commands,
+        "missing_commands": s.missing_commands,
+        "overruns": s.overruns,
+        "deadline_misses": s.deadline_misses,
+        "deadline_miss_ratio": s.deadline_miss_ratio(),
+        "failsafe_episodes": s.failsafe_episodes,
+        "authority_changes": r.gate.authority_changes,
+        "rejected": rejected,
+        "round_trip_us": us(s.round_trip.quantiles()),
+        "plant_to_controller_us": us(s.plant_to_controller.quantiles()),
+        "controller_compute_us": us(s.controller_compute.quantiles()),
+        "controller_to_plant_us": us(s.controller_to_plant.quantiles()),
+        "step_lateness_us": us(s.step_lateness.quantiles()),
+        "wake_lateness_us": us(s.wake_lateness.quantiles()),
+        "step_compute_us": us(s.step_compute.quantiles()),
+        "latency_samples": s.round_trip.len(),
+        "omega_h": {"macro": r.omega_h.0, "elastic": r.omega_h.1},
+    })
+}
+
+/// The summary printed at exit.
+pub fn print_summary(r: &PlantReport, mode: Mode) {
+    let s = &r.stats;
+    let q = |l: &stats::Latency| {
+        let [a, b, c] = l.quantiles();
+        format!("p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs", a as f64 / 1e3, b as f64 / 1e3, c as f64 / 1e3)
+    };
+    eprintln!(
+        "gtm-plant: {:?}, {} steps, {:.2} s simulated in {:.2} s ({:.1}x real time){}",
+        mode,
+        s.steps,
+        r.sim_time_s,
+        r.wall_time_s,
+        r.sim_time_s / r.wall_time_s.max(1e-9),
+        if r.interrupted { ", interrupted" } else { "" }
+    );
+    eprintln!(
+        "  commands applied {}, late {}, missing {}, overruns {}, deadline misses {} (ratio {:.4}), failsafe episodes {}",
+        s.commands_applied,
+        s.late_commands,
+        s.missing_commands,
+        s.overruns,
+        s.deadline_misses,
+        s.deadline_miss_ratio(),
+        s.failsafe_episodes
+    );
+    let rejected: Vec<String> = reject::NAMES
+        .iter()
+        .zip(r.gate.rejected)
+        .filter(|(_, n)| *n > 0)
+        .map(|(name, n)| format!("{name} {n}"))
+        .collect();
+    eprintln!(
+        "  rejected: {}; authority changes {}",
+        if rejected.is_empty() { "none".to_string() } else { rejected.join(", ") },
+        r.gate.authority_changes
+    );
+    eprintln!("  round trip state→command: {}", q(&s.round_trip));
+    eprintln!(
+        "  plant→controller {}; controller compute {}",
+        q(&s.plant_to_controller),
+        q(&s.controller_compute)
+    );
+    eprintln!("  controller→plant {}", q(&s.controller_to_plant));
+    if mode == Mode::Realtime {
+        eprintln!("  step lateness: {}", q(&s.step_lateness));
+        eprintln!("  wake lateness: {}; step compute {}", q(&s.wake_lateness), q(&s.step_compute));
+    }
+}

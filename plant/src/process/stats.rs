@@ -1,0 +1,105 @@
+//! The plant process's counters and latency histograms (hdrhistogram, allocation-free once
+//! created), published in its status and printed at exit.
+
+use hdrhistogram::Histogram;
+use schemas::wire::{PlantStatus, Quantiles};
+
+/// Latencies are recorded from 1 ns to 100 s with 2 significant digits (1 % resolution):
+/// reading quantiles walks every bucket, and the status reads six histograms ten times a
+/// second inside the real-time loop — with 3 digits that walk took milliseconds.
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 2).expect("constant, valid bounds")
+}
+
+/// A latency histogram with its quantiles.
+pub struct Latency(Histogram<u64>);
+
+impl Default for Latency {
+    fn default() -> Self {
+        Self(histogram())
+    }
+}
+
+impl Latency {
+    /// Records `ns` (saturating at the bounds).
+    pub fn record(&mut self, ns: u64) {
+        self.0.saturating_record(ns.max(1));
+    }
+
+    /// p50, p99, p99.9 in ns (zeros when empty).
+    pub fn quantiles(&self) -> Quantiles {
+        if self.0.is_empty() {
+            return [0; 3];
+        }
+        [0.5, 0.99, 0.999].map(|q| self.0.value_at_quantile(q))
+    }
+
+    /// Samples recorded.
+    pub fn len(&self) -> u64 {
+        self.0.len()
+    }
+
+    /// Whether none was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+/// Everything the plant counts.
+#[derive(Default)]
+pub struct Stats {
+    /// Steps integrated.
+    pub steps: u64,
+    /// Commands applied (answers to the current state).
+    pub commands_applied: u64,
+    /// Real time: the answer to a state arrived after the next deadline.
+    pub late_commands: u64,
+    /// No answer at all (lockstep timeout; real time: nothing valid within the failsafe timeout).
+    pub missing_commands: u64,
+    /// Real time: the state was published more than half a period after its deadline.
+    pub overruns: u64,
+    /// Real time: steps that missed their deadline in any way (overrun, late or missing
+    /// command), each counted once.
+    pub deadline_misses: u64,
+    /// FAILSAFE episodes.
+    pub failsafe_episodes: u64,
+    /// State published → its answer received.
+    pub round_trip: Latency,
+    /// State published → received by the controller.
+    pub plant_to_controller: Latency,
+    /// Controller: state received → command sent.
+    pub controller_compute: Latency,
+    /// Command sent → received by the plant.
+    pub controller_to_plant: Latency,
+    /// Real time: state publication after its deadline.
+    pub step_lateness: Latency,
+    /// Real time: the end of the wait after the deadline (the sleep's overshoot).
+    pub wake_lateness: Latency,
+    /// Integration of one step plus the state sample (deadline to publication, minus the wake).
+    pub step_compute: Latency,
+}
+
+impl Stats {
+    /// Steps that missed their deadline, per step.
+    pub fn deadline_miss_ratio(&self) -> f64 {
+        if self.steps == 0 {
+            return 0.0;
+        }
+        self.deadline_misses as f64 / self.steps as f64
+    }
+
+    /// Copies the counters and quantiles into a status sample.
+    pub fn fill(&self, s: &mut PlantStatus) {
+        s.steps = self.steps;
+        s.commands_applied = self.commands_applied;
+        s.late_commands = self.late_commands;
+        s.missing_commands = self.missing_commands;
+        s.overruns = self.overruns;
+        s.failsafe_episodes = self.failsafe_episodes;
+        s.round_trip_ns = self.round_trip.quantiles();
+        s.plant_to_controller_ns = self.plant_to_controller.quantiles();
+        s.controller_compute_ns = self.controller_compute.quantiles();
+        s.controller_to_plant_ns = self.controller_to_plant.quantiles();
+        s.step_lateness_ns = self.step_lateness.quantiles();
+    }
+}

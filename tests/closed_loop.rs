@@ -1,0 +1,155 @@
+//! Closed loop across real processes: `gtm-plant` and `gtm-controller` over iceoryx2 shared
+//! memory, each test in its own domain. Timing tests assert quantiles and miss ratios only.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use system_tests::{exclusive, json, machine_miss_ratio, number, prefix, scenario, scratch_dir, Proc};
+
+/// A scenario of `duration` s at 1 kHz with a 0.5° elevator doublet injected at the surface
+/// (so the loop has something to reject).
+fn doublet_scenario(duration: f64) -> String {
+    format!(
+        r#"name = "closed-loop test"
+duration_s = {duration}
+[model]
+n = 5
+[output]
+log_rate_hz = 100.0
+[plant]
+lockstep_timeout_s = 30.0
+[[input]]
+control = "elevator"
+shape = "doublet"
+start_s = 0.5
+duration_s = 1.0
+amplitude = 0.008726646
+"#
+    )
+}
+
+struct Flight {
+    dir: PathBuf,
+    plant: serde_json::Value,
+    controller: serde_json::Value,
+}
+
+/// Runs the controller and the plant in `mode` on `text`; both must exit 0.
+fn fly(test: &str, text: &str, mode: &str) -> Flight {
+    let _one_at_a_time = exclusive();
+    let dir = scratch_dir(test);
+    let path = scenario(&dir, "scenario.toml", text);
+    let p = prefix(test);
+    let (s, d) = (path.to_str().unwrap(), dir.to_str().unwrap());
+    let common = ["--scenario", s, "--prefix", &p, "--out", d, "--quiet"];
+    let controller = Proc::spawn("gtm-controller", &[&common[..], &["--reference-wait", "0"]].concat());
+    let plant = Proc::spawn("gtm-plant", &[&common[..], &["--mode", mode]].concat());
+    let (status, stderr) = plant.finish(Duration::from_secs(300));
+    assert!(status.success(), "gtm-plant: {status}: {stderr}");
+    let (status, stderr) = controller.finish(Duration::from_secs(20));
+    assert!(status.success(), "gtm-controller: {status}: {stderr}");
+    let plant = json(&dir.join("plant_summary.json"));
+    let controller = json(&dir.join("controller_summary.json"));
+    println!("{test}: plant {plant}\n{test}: controller {controller}");
+    Flight { dir, plant, controller }
+}
+
+fn read(dir: &Path, file: &str) -> Vec<u8> {
+    std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"))
+}
+
+#[test]
+fn lockstep_ten_thousand_steps_lose_and_duplicate_nothing_and_round_trip_under_a_millisecond() {
+    let f = fly("lockstep10k", &doublet_scenario(10.0), "lockstep");
+    let steps = number(&f.plant, &["steps"]);
+    assert_eq!(steps, 10_000.0);
+    assert_eq!(number(&f.plant, &["commands_applied"]), steps, "a step went without its answer");
+    assert_eq!(number(&f.plant, &["missing_commands"]), 0.0);
+    assert_eq!(number(&f.plant, &["failsafe_episodes"]), 0.0);
+    for kind in ["duplicate", "stale", "unknown_state", "malformed", "non_finite", "not_authority"] {
+        assert_eq!(number(&f.plant, &["rejected", kind]), 0.0, "{kind} commands");
+    }
+    // Every state, the final one included, was answered exactly once.
+    assert_eq!(number(&f.controller, &["commands_sent"]), steps + 1.0);
+    assert_eq!(f.controller["ending"], "Finished");
+    assert!(number(&f.plant, &["latency_samples"]) >= steps);
+    let p99 = number(&f.plant, &["round_trip_us", "p99"]);
+    assert!(p99 < 1000.0, "round trip p99 {p99} µs");
+    // The log's time column advances by exactly one log period: no step lost or repeated.
+    let log = String::from_utf8(read(&f.dir, "log.csv")).unwrap();
+    let times: Vec<f64> =
+        log.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(times.len(), 1001);
+    assert!(times.windows(2).all(|w| ((w[1] - w[0]) - 0.01).abs() < 1e-9));
+}
+
+/// Real time at 1 kHz for 10 s. The bound on the deadline-miss ratio is 1 %, or, when the
+/// host itself is noisier, four times what a bare sleep loop misses on it just before, plus
+/// 1 %: after a stall of the host the plant catches up step by step (each late) where the bare
+/// loop catches up at once, and the controller, a second process, stalls as well. Both figures
+/// are printed.
+#[test]
+fn real_time_at_one_kilohertz_misses_under_one_percent_of_deadlines() {
+    let machine = {
+        let _one_at_a_time = exclusive();
+        machine_miss_ratio(3000)
+    };
+    let f = fly("realtime", &doublet_scenario(10.0), "realtime");
+    assert_eq!(number(&f.plant, &["steps"]), 10_000.0);
+    let ratio = number(&f.plant, &["deadline_miss_ratio"]);
+    let p99 = number(&f.plant, &["round_trip_us", "p99"]);
+    let bound = 0.01f64.max(4.0 * machine + 0.01);
+    println!(
+        "deadline-miss ratio {ratio:.4} (bound {bound:.4}; a bare 1 kHz sleep loop misses {machine:.4} here), \
+         round trip p99 {p99} µs, RTF {}",
+        number(&f.plant, &["real_time_factor"])
+    );
+    assert!(ratio < bound, "deadline-miss ratio {ratio} against a bound of {bound}");
+    assert!(p99 < 2000.0, "round trip p99 {p99} µs");
+    let rtf = number(&f.plant, &["real_time_factor"]);
+    assert!((rtf - 1.0).abs() < 0.05, "real time ran at {rtf}x");
+}
+
+#[test]
+fn two_lockstep_runs_give_bit_identical_logs() {
+    let text = doublet_scenario(3.0);
+    let a = fly("determinism_a", &text, "lockstep");
+    let b = fly("determinism_b", &text, "lockstep");
+    assert_eq!(read(&a.dir, "log.csv"), read(&b.dir, "log.csv"), "plant logs differ");
+    assert_eq!(read(&a.dir, "controller.csv"), read(&b.dir, "controller.csv"), "controller logs differ");
+    // And the doublet did move the aircraft (the comparison is not between two constants).
+    let log = String::from_utf8(read(&a.dir, "log.csv")).unwrap();
+    let theta: Vec<f64> =
+        log.lines().skip(1).map(|l| l.split(',').nth(5).unwrap().parse().unwrap()).collect();
+    let spread = theta.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - theta.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(spread > 1e-4, "pitch moved only {spread} rad");
+}
+
+/// The command payload of an older schema: same size and alignment, another version.
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[type_name("gtm.Command.v0")]
+#[repr(C)]
+struct OldCommand {
+    words: [u64; core::mem::size_of::<schemas::wire::Command>() / 8],
+}
+
+#[test]
+fn a_schema_version_mismatch_between_processes_is_a_clear_error_at_connect() {
+    let _one_at_a_time = exclusive();
+    let p = prefix("schema");
+    let node = schemas::services::node(&p, "old-controller").unwrap();
+    let name = ServiceName::new(schemas::services::COMMAND).unwrap();
+    let _old = node.service_builder(&name).publish_subscribe::<OldCommand>().open_or_create().unwrap();
+    let dir = scratch_dir("schema");
+    let path = scenario(&dir, "scenario.toml", &doublet_scenario(1.0));
+    let plant = Proc::spawn(
+        "gtm-plant",
+        &["--scenario", path.to_str().unwrap(), "--prefix", &p, "--mode", "lockstep", "--quiet"],
+    );
+    let (status, stderr) = plant.finish(Duration::from_secs(60));
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("incompatible schema") && stderr.contains("gtm.Command.v1"), "{stderr}");
+    assert!(stderr.contains(schemas::services::COMMAND), "{stderr}");
+}

@@ -1,0 +1,124 @@
+//! What the cross-process tests share: the workspace's process binaries, a unique iceoryx2
+//! domain per test, scenario files, and children that are always killed and reaped.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A binary of the workspace, built beside the test executable (target/<profile>/).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: run the tests with `cargo test --release --workspace`",
+        path.display()
+    );
+    path
+}
+
+/// A domain prefix unique to this test process and test.
+pub fn prefix(test: &str) -> String {
+    let p = format!("t{}_{test}", std::process::id());
+    p.chars().take(32).collect()
+}
+
+/// A fresh directory under the target directory for a test's files.
+pub fn scratch_dir(test: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir =
+        exe.parent().and_then(Path::parent).expect("target dir").join("system-tests").join(prefix(test));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch directory");
+    dir
+}
+
+/// Writes a scenario file and returns its path.
+pub fn scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("scenario file");
+    path
+}
+
+/// A child process, killed and reaped when dropped.
+pub struct Proc {
+    /// Name for messages.
+    pub name: String,
+    child: Option<Child>,
+}
+
+impl Proc {
+    /// Spawns `bin(name)` with `args`, stderr captured.
+    pub fn spawn(name: &str, args: &[&str]) -> Self {
+        let child = Command::new(bin(name))
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
+        Self { name: name.to_string(), child: Some(child) }
+    }
+
+    /// Waits up to `timeout` for the exit; kills it after that. Returns the status and stderr.
+    pub fn finish(mut self, timeout: Duration) -> (ExitStatus, String) {
+        let mut child = self.child.take().expect("child");
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            if child.try_wait().ok().flatten().is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = child.kill();
+        let Output { status, stderr, .. } = child.wait_with_output().expect("wait");
+        (status, String::from_utf8_lossy(&stderr).into_owned())
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Reads a JSON file.
+pub fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A number in a JSON document by path.
+pub fn number(v: &serde_json::Value, path: &[&str]) -> f64 {
+    path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or_else(|| panic!("no number at {path:?} in {v}"))
+}
+
+/// Serializes the tests of one test binary that run processes: on two cores, a real-time
+/// loop next to another test's processes would measure the contention, not the loop.
+pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// The share of 1 kHz periods this machine itself misses: a plain loop sleeping to absolute
+/// deadlines for `periods` periods, a period missed when the wake-up is more than half a
+/// period late. Real-time bounds are stated against it, so that a noisy host (a VM whose
+/// vCPUs stall for tens of milliseconds) is told apart from a slow plant.
+pub fn machine_miss_ratio(periods: u32) -> f64 {
+    let period = Duration::from_millis(1);
+    let start = Instant::now();
+    let mut missed = 0;
+    for k in 1..=periods {
+        let deadline = start + period * k;
+        if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        if Instant::now().saturating_duration_since(deadline) > period / 2 {
+            missed += 1;
+        }
+    }
+    f64::from(missed) / f64::from(periods)
+}
