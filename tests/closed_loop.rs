@@ -153,3 +153,56 @@ fn a_schema_version_mismatch_between_processes_is_a_clear_error_at_connect() {
     assert!(stderr.contains("incompatible schema") && stderr.contains("gtm.Command.v1"), "{stderr}");
     assert!(stderr.contains(schemas::services::COMMAND), "{stderr}");
 }
+
+#[test]
+fn gtm_fly_flies_a_scenario_with_setpoints_and_writes_its_summary_and_plots() {
+    let _one_at_a_time = exclusive();
+    let dir = scratch_dir("fly");
+    let text = format!(
+        "{}\n[[setpoint]]\ntime_s = 0.5\ntheta_rad = 0.0730\n[[setpoint]]\ntime_s = 1.5\nramp_s = 0.5\nphi_rad = 0.1\n",
+        doublet_scenario(3.0)
+    );
+    let path = scenario(&dir, "scenario.toml", &text);
+    let out = dir.join("out");
+    let fly = Proc::spawn(
+        "gtm",
+        &["fly", "--lockstep", "--scenario", path.to_str().unwrap(), "--out", out.to_str().unwrap()],
+    );
+    let (status, stderr) = fly.finish(Duration::from_secs(120));
+    assert!(status.success(), "gtm fly: {status}: {stderr}");
+    let summary = json(&out.join("fly_summary.json"));
+    assert_eq!(number(&summary, &["plant", "steps"]), 3000.0);
+    assert_eq!(number(&summary, &["plant", "missing_commands"]), 0.0);
+    assert_eq!(number(&summary, &["controller", "profiles"]), 1.0, "the reference profile did not arrive");
+    // The pitch setpoint was tracked: within 0.5° of +1° above trim by the end.
+    let log = String::from_utf8(read(&out, "controller.csv")).unwrap();
+    let last: Vec<f64> = log.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    let (theta_ref, theta) = (last[1], last[6]);
+    assert!((theta - theta_ref).abs() < 0.5f64.to_radians(), "θ {theta} against θ_ref {theta_ref}");
+    for file in ["log.csv", "controller.csv", "plant_summary.json", "time_histories.svg", "tracking.svg"] {
+        assert!(out.join(file).is_file(), "{file} missing");
+    }
+}
+
+#[test]
+fn sigterm_stops_the_plant_cleanly_with_its_summary() {
+    let _one_at_a_time = exclusive();
+    let dir = scratch_dir("sigterm");
+    let path = scenario(&dir, "scenario.toml", &doublet_scenario(600.0));
+    let p = prefix("sigterm");
+    let (s, d) = (path.to_str().unwrap(), dir.to_str().unwrap());
+    let common = ["--scenario", s, "--prefix", &p, "--out", d, "--quiet"];
+    let controller = Proc::spawn("gtm-controller", &[&common[..], &["--reference-wait", "0"]].concat());
+    let plant = Proc::spawn("gtm-plant", &[&common[..], &["--mode", "realtime"]].concat());
+    std::thread::sleep(Duration::from_secs(3));
+    plant.signal(libc::SIGTERM);
+    let (status, stderr) = plant.finish(Duration::from_secs(20));
+    assert!(status.success(), "gtm-plant after SIGTERM: {status}: {stderr}");
+    let summary = json(&dir.join("plant_summary.json"));
+    assert_eq!(summary["interrupted"], true);
+    assert!(number(&summary, &["steps"]) > 100.0);
+    // The controller saw the end of the flight and stopped by itself.
+    let (status, stderr) = controller.finish(Duration::from_secs(20));
+    assert!(status.success(), "gtm-controller: {status}: {stderr}");
+    assert_eq!(json(&dir.join("controller_summary.json"))["ending"], "Finished");
+}

@@ -60,6 +60,14 @@ impl Proc {
         Self { name: name.to_string(), child: Some(child) }
     }
 
+    /// Sends `signal` to the process.
+    pub fn signal(&self, signal: i32) {
+        if let Some(c) = &self.child {
+            // SAFETY: a signal to our own, not yet reaped, child.
+            unsafe { libc::kill(c.id() as i32, signal) };
+        }
+    }
+
     /// Waits up to `timeout` for the exit; kills it after that. Returns the status and stderr.
     pub fn finish(mut self, timeout: Duration) -> (ExitStatus, String) {
         let mut child = self.child.take().expect("child");
