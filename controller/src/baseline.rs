@@ -424,35 +424,25 @@ impl fmt::Display for CommandError {
 
 impl std::error::Error for CommandError {}
 
-/// What the law is asked to hold or track.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Setpoint {
-    /// Pitch attitude θ_ref for wings-level flight, rad (the turn's pitch increase is added
-    /// by the law).
-    pub theta_rad: f64,
-    /// Bank angle φ_ref, rad (a steady coordinated turn).
-    pub phi_rad: f64,
-    /// True airspeed V_ref, m/s.
-    pub airspeed_m_s: f64,
-    /// Altitude h_ref, m.
-    pub altitude_m: f64,
-}
+/// What the law is asked to hold or track: the wire's setpoint (θ_ref is the wings-level
+/// pitch attitude, the turn's pitch increase being the law's; φ_ref a steady coordinated turn;
+/// true airspeed; altitude).
+pub use schemas::check::Setpoint;
 
-impl Setpoint {
-    fn validate(&self) -> Result<(), CommandError> {
-        let checks = [
-            ("theta_rad", self.theta_rad, [-MAX_PITCH_RAD, MAX_PITCH_RAD]),
-            ("phi_rad", self.phi_rad, [-MAX_BANK_RAD, MAX_BANK_RAD]),
-            ("airspeed_m_s", self.airspeed_m_s, [1.0, 400.0]),
-            ("altitude_m", self.altitude_m, [-1000.0, 20_000.0]),
-        ];
-        for (field, value, range) in checks {
-            if !(value.is_finite() && range[0] <= value && value <= range[1]) {
-                return Err(CommandError::Setpoint { field, value, range });
-            }
+/// The setpoint ranges the law accepts.
+fn validate_setpoint(sp: &Setpoint) -> Result<(), CommandError> {
+    let checks = [
+        ("theta_rad", sp.theta_rad, [-MAX_PITCH_RAD, MAX_PITCH_RAD]),
+        ("phi_rad", sp.phi_rad, [-MAX_BANK_RAD, MAX_BANK_RAD]),
+        ("airspeed_m_s", sp.airspeed_m_s, [1.0, 400.0]),
+        ("altitude_m", sp.altitude_m, [-1000.0, 20_000.0]),
+    ];
+    for (field, value, range) in checks {
+        if !(value.is_finite() && range[0] <= value && value <= range[1]) {
+            return Err(CommandError::Setpoint { field, value, range });
         }
-        Ok(())
     }
+    Ok(())
 }
 
 /// What the law reads at one sample (plain values: the transport is someone else's).
@@ -1301,7 +1291,7 @@ impl Baseline {
     /// law's state is left as it was.
     pub fn command(&mut self, m: &Measurement, sp: &Setpoint) -> Result<Controls, CommandError> {
         m.validate()?;
-        sp.validate()?;
+        validate_setpoint(sp)?;
         self.update_reference(sp);
         let u = self.proportional(m) - self.k_xi * self.xi;
         let ranges = self.ranges();
@@ -1345,7 +1335,7 @@ impl Baseline {
         last_applied: &Controls,
     ) -> Result<(), CommandError> {
         m.validate()?;
-        sp.validate()?;
+        validate_setpoint(sp)?;
         for (field, value) in Controls::NAMES.iter().zip(last_applied.to_array()) {
             if !value.is_finite() {
                 return Err(CommandError::Measurement { field, value });

@@ -20,7 +20,6 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use plant::dynamics::Controls;
 use plant::process::load_flight;
-use schemas::check::Setpoint as ProfileSetpoint;
 use schemas::config::Law;
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
@@ -107,20 +106,7 @@ impl From<IpcError> for ControllerError {
 
 /// Parses the arguments and runs the controller.
 pub fn main() -> ExitCode {
-    let args = match ControllerArgs::try_parse() {
-        Ok(a) => a,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
-        }
-    };
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("gtm-controller: {e}");
-            ExitCode::from(1)
-        }
-    }
+    plant::cli::process_main::<ControllerArgs, _>("gtm-controller", run)
 }
 
 /// Why the answering loop ended.
@@ -442,18 +428,9 @@ pub fn measurement(s: &PlantState) -> Measurement {
     }
 }
 
-fn law_setpoint(p: ProfileSetpoint) -> Setpoint {
-    Setpoint {
-        theta_rad: p.theta_rad,
-        phi_rad: p.phi_rad,
-        airspeed_m_s: p.airspeed_m_s,
-        altitude_m: p.altitude_m,
-    }
-}
-
 /// The setpoint at `t`: the profile's, or the hold captured at start.
 fn setpoint(profile: Option<&ReferenceProfile>, hold: &Setpoint, t: f64) -> Setpoint {
-    profile.and_then(|p| p.at(t)).map(law_setpoint).unwrap_or(*hold)
+    profile.and_then(|p| p.at(t)).unwrap_or(*hold)
 }
 
 /// Initializes the law from the plant's last applied command; returns the hold setpoint used
@@ -467,7 +444,6 @@ fn start_bumpless(
     let last = Controls::from_array(s.applied_controls);
     match profile.and_then(|p| p.at(s.header.sim_time_s)) {
         Some(sp) => {
-            let sp = law_setpoint(sp);
             baseline.reset_from_with(&m, &sp, &last)?;
             Ok(sp)
         }

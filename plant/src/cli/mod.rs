@@ -12,6 +12,7 @@ pub mod sim;
 pub mod trim;
 
 use std::fmt;
+use std::process::ExitCode;
 
 use crate::data::DataError;
 use crate::modal::ModalError;
@@ -101,5 +102,28 @@ impl From<crate::dynamics::DynamicsError> for CliError {
 impl From<crate::linear::EigenError> for CliError {
     fn from(e: crate::linear::EigenError) -> Self {
         Self::Eigen(e)
+    }
+}
+
+/// The `main` of a process binary (`gtm-plant`, `gtm-controller`): parses the arguments `A`
+/// and runs them. Exit codes: 0 success, 1 an error (printed after `name`), 2 bad arguments
+/// (`--help` and `--version` exit 0).
+pub fn process_main<A: clap::Parser, E: fmt::Display>(
+    name: &str,
+    run: impl FnOnce(&A) -> Result<(), E>,
+) -> ExitCode {
+    let args = match A::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            ExitCode::from(1)
+        }
     }
 }

@@ -38,20 +38,7 @@ pub struct PlantArgs {
 
 /// Parses the arguments, runs the plant and reports.
 pub fn main() -> ExitCode {
-    let args = match PlantArgs::try_parse() {
-        Ok(a) => a,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
-        }
-    };
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("gtm-plant: {e}");
-            ExitCode::from(1)
-        }
-    }
+    super::process_main::<PlantArgs, _>("gtm-plant", run)
 }
 
 fn run(args: &PlantArgs) -> Result<(), PlantError> {

@@ -75,6 +75,8 @@ pub enum PlantError {
     Output(String),
     /// A model the wire format cannot carry.
     Capacity(String),
+    /// The state stopped being finite (the flight diverged) at this time, s.
+    Diverged(f64),
 }
 
 impl fmt::Display for PlantError {
@@ -84,6 +86,9 @@ impl fmt::Display for PlantError {
             Self::Ipc(e) => write!(f, "{e}"),
             Self::Output(e) => write!(f, "{e}"),
             Self::Capacity(e) => write!(f, "{e}"),
+            Self::Diverged(t) => {
+                write!(f, "the state is no longer finite at t = {t:.3} s: the flight diverged")
+            }
         }
     }
 }
@@ -290,6 +295,9 @@ impl Plant<'_> {
                 push_log_row(&mut rows, &self.sample, &u);
             }
             integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
+            if !integrator.state().iter().all(|v| v.is_finite()) {
+                return Err(PlantError::Diverged(t + period));
+            }
             self.stats.steps += 1;
             k += 1;
             let flags = if k == steps { plant_flags::FINISHED } else { 0 };
