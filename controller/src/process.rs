@@ -61,6 +61,10 @@ pub struct ControllerArgs {
     /// Log every this many answered states.
     #[arg(long, default_value_t = 10)]
     pub log_every: u64,
+    /// Run under SCHED_FIFO at this priority (1–99; needs root or CAP_SYS_NICE, goes on at
+    /// normal priority otherwise).
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
     /// No messages on stderr but errors.
     #[arg(long)]
     pub quiet: bool,
@@ -208,6 +212,11 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
         );
     }
     let mut baseline = Baseline::new(design);
+    if let Some(priority) = args.rt_priority {
+        if let Err(e) = schemas::request_realtime_priority(priority) {
+            eprintln!("gtm-controller {id}: {e}; running at normal priority");
+        }
+    }
     let reference_wait = args.reference_wait.unwrap_or(scenario.controller.reference_wait_s);
     if !(reference_wait.is_finite() && (0.0..=60.0).contains(&reference_wait)) {
         return Err(ControllerError::Setup(format!("--reference-wait {reference_wait}: must be 0 to 60 s")));

@@ -15,3 +15,18 @@ pub fn monotonic_ns() -> u64 {
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
+
+/// Asks for SCHED_FIFO at `priority` (1–99) for the calling thread, and for the threads it
+/// spawns afterwards (they inherit it). Needs root or CAP_SYS_NICE; the error says why it was
+/// refused, and the caller goes on at normal priority.
+pub fn request_realtime_priority(priority: i32) -> Result<(), String> {
+    if !(1..=99).contains(&priority) {
+        return Err(format!("priority {priority}: must be 1 to 99"));
+    }
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+        return Err(format!("SCHED_FIFO {priority} refused: {}", std::io::Error::last_os_error()));
+    }
+    Ok(())
+}

@@ -130,6 +130,10 @@ enum Command {
         /// Skip the plots.
         #[arg(long)]
         no_plots: bool,
+        /// Real time under SCHED_FIFO: the plant at this priority (1–99), the controller one
+        /// below (needs root or CAP_SYS_NICE; normal priority otherwise).
+        #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+        rt_priority: Option<i32>,
     },
     /// Markdown report with plots: this model's trim, eigenvalues and modes beside the paper's.
     Report {
@@ -164,8 +168,8 @@ fn main() -> ExitCode {
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
-        Command::Fly { scenario, out, lockstep, prefix, no_plots } => {
-            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots })
+        Command::Fly { scenario, out, lockstep, prefix, no_plots, rt_priority } => {
+            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots, rt_priority })
         }
     };
     match result {

@@ -28,6 +28,8 @@ pub struct FlyArgs {
     pub prefix: Option<String>,
     /// Write plots.
     pub plots: bool,
+    /// SCHED_FIFO priority of the plant (the controller gets one less), real time only.
+    pub rt_priority: Option<i32>,
 }
 
 fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
@@ -90,11 +92,19 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
     };
     let started = Instant::now();
     let mut children = Children(Vec::new());
-    let controller = common(&controller_exe).args(["--reference-wait", "10"]).spawn();
+    let mut controller = common(&controller_exe);
+    controller.args(["--reference-wait", "10"]);
+    let mut plant = common(&plant_exe);
+    plant.args(["--mode", mode]);
+    if let (Some(p), false) = (args.rt_priority, args.lockstep) {
+        plant.arg("--rt-priority").arg(p.to_string());
+        controller.arg("--rt-priority").arg((p - 1).max(1).to_string());
+    }
+    let controller = controller.spawn();
     children
         .0
         .push(("gtm-controller", controller.map_err(|e| fail(&controller_exe.display().to_string(), e))?));
-    let plant = common(&plant_exe).args(["--mode", mode]).spawn();
+    let plant = plant.spawn();
     children.0.push(("gtm-plant", plant.map_err(|e| fail(&plant_exe.display().to_string(), e))?));
     eprintln!(
         "gtm fly: {} ({mode}, {:.0} s) in iceoryx2 domain '{prefix}'",

@@ -31,6 +31,10 @@ pub struct PlantArgs {
     /// Directory for log.csv and plant_summary.json.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Real time: run the stepping loop and the elastic thread under SCHED_FIFO at this
+    /// priority (1–99; needs root or CAP_SYS_NICE, goes on at normal priority otherwise).
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: Option<i32>,
     /// No progress or summary on stderr.
     #[arg(long)]
     pub quiet: bool,
@@ -51,6 +55,11 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
         None => scenario.duration_s,
     };
     let prepared = sim::prepare(scenario, &source, &base)?;
+    if let Some(priority) = args.rt_priority {
+        if let Err(e) = schemas::request_realtime_priority(priority) {
+            eprintln!("gtm-plant: {e}; running at normal priority");
+        }
+    }
     let report = process::run(&PlantRun {
         prepared: &prepared,
         prefix: &args.prefix,
