@@ -206,3 +206,49 @@ fn sigterm_stops_the_plant_cleanly_with_its_summary() {
     assert!(status.success(), "gtm-controller: {status}: {stderr}");
     assert_eq!(json(&dir.join("controller_summary.json"))["ending"], "Finished");
 }
+
+#[test]
+fn an_invalid_reference_profile_is_counted_and_dropped_and_a_valid_one_is_used() {
+    use schemas::wire::{ReferenceProfile, SampleHeader, SetpointPoint};
+    let _one_at_a_time = exclusive();
+    let dir = scratch_dir("profiles");
+    let path = scenario(&dir, "scenario.toml", &doublet_scenario(2.0));
+    let p = prefix("profiles");
+    let node = schemas::services::node(&p, "test-reference").unwrap();
+    let reference = schemas::services::reference_sender(&node).unwrap();
+    let point = |theta: f64| SetpointPoint {
+        time_s: 0.0,
+        ramp_s: 0.0,
+        theta_rad: theta,
+        phi_rad: 0.0,
+        airspeed_m_s: 242.5,
+        altitude_m: 9144.0,
+    };
+    let mut bad = ReferenceProfile { n_points: 1, ..ReferenceProfile::default() };
+    bad.header = SampleHeader { sequence: 1, sent_ns: schemas::monotonic_ns(), sim_time_s: 0.0 };
+    bad.points[0] = point(f64::NAN);
+    let mut good = bad;
+    good.points[0] = point(0.0556);
+    let (s, d) = (path.to_str().unwrap(), dir.to_str().unwrap());
+    let common = ["--scenario", s, "--prefix", &p, "--out", d, "--quiet"];
+    let controller = Proc::spawn("gtm-controller", &[&common[..], &["--reference-wait", "10"]].concat());
+    // The bad profile until the waiting controller is connected (a send then reaches it), then
+    // the good one; it must drop the bad ones and fly the good one.
+    let connected = std::time::Instant::now() + Duration::from_secs(30);
+    while reference.send(&bad).unwrap() == 0 {
+        assert!(std::time::Instant::now() < connected, "the controller never subscribed");
+        std::thread::sleep(Duration::from_millis(20));
+        bad.header.sequence += 1;
+    }
+    good.header.sequence = bad.header.sequence + 1;
+    reference.send(&good).unwrap();
+    let plant = Proc::spawn("gtm-plant", &[&common[..], &["--mode", "lockstep"]].concat());
+    let (status, stderr) = plant.finish(Duration::from_secs(120));
+    assert!(status.success(), "gtm-plant: {status}: {stderr}");
+    let (status, stderr) = controller.finish(Duration::from_secs(20));
+    assert!(status.success(), "gtm-controller: {status}: {stderr}");
+    let summary = json(&dir.join("controller_summary.json"));
+    assert!(number(&summary, &["bad_profiles"]) >= 1.0, "{summary}");
+    assert_eq!(number(&summary, &["profiles"]), 1.0, "{summary}");
+    assert_eq!(number(&summary, &["law_errors"]), 0.0);
+}
