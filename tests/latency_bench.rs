@@ -710,14 +710,11 @@ fn bench_main() -> i32 {
 /// The closed loop's real-time factor in lockstep: `gtm-plant` and `gtm-controller` (built by
 /// `cargo build --release --workspace`) flying 10 s of the full model (n = 5) at 1 kHz.
 fn closed_loop_lockstep() {
-    let exe = std::env::current_exe().ok();
-    let dir =
-        exe.as_deref().and_then(|e| e.parent()).and_then(|d| d.parent()).map(std::path::Path::to_path_buf);
-    let Some(dir) = dir.filter(|d| d.join("gtm-plant").is_file() && d.join("gtm-controller").is_file())
-    else {
+    let dir = system_tests::profile_dir();
+    if !(dir.join("gtm-plant").is_file() && dir.join("gtm-controller").is_file()) {
         println!("\nclosed loop: skipped (build the processes first: cargo build --release --workspace)");
         return;
-    };
+    }
     let prefix = format!("bench{}_loop", std::process::id());
     let out = std::env::temp_dir().join(&prefix);
     let run = |name: &str, extra: &[&str]| {

@@ -5,11 +5,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
+/// The directory the workspace's binaries are built in (target/<profile>/), the parent of the
+/// running test or bench executable's `deps/`.
+pub fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    exe.parent().and_then(Path::parent).expect("target/<profile>/deps").to_path_buf()
+}
+
 /// A binary of the workspace, built beside the test executable (target/<profile>/).
 pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps");
-    let path = dir.join(name);
+    let path = profile_dir().join(name);
     assert!(
         path.is_file(),
         "{} is missing: run the tests with `cargo test --release --workspace`",
@@ -26,9 +31,7 @@ pub fn prefix(test: &str) -> String {
 
 /// A fresh directory under the target directory for a test's files.
 pub fn scratch_dir(test: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let dir =
-        exe.parent().and_then(Path::parent).expect("target dir").join("system-tests").join(prefix(test));
+    let dir = profile_dir().join("system-tests").join(prefix(test));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch directory");
     dir

@@ -609,14 +609,14 @@ pub fn canonical_mode_signs(model: &Model) -> Result<[f64; MODES], DesignError> 
     // The signs of the amplitudes the plant publishes, η = P q_e (P its canonical projection);
     // a reduced model's coordinates are the amplitudes up to sign, so their signs are P's
     // diagonal.
-    let projection = plant::sim::modal_projection(model, &modes);
     let mut signs = [1.0; MODES];
-    for (k, s) in signs.iter_mut().enumerate() {
-        *s = if model.is_reduced() {
-            projection[(k, k)].signum()
-        } else {
-            plant::modal::canonical_signs(model, &modes, MODES)[k]
-        };
+    if model.is_reduced() {
+        let projection = plant::sim::modal_projection(model, &modes);
+        for (k, s) in signs.iter_mut().enumerate() {
+            *s = projection[(k, k)].signum();
+        }
+    } else {
+        signs.copy_from_slice(&plant::modal::canonical_signs(model, &modes, MODES));
     }
     Ok(signs)
 }
@@ -1294,7 +1294,7 @@ impl Baseline {
         validate_setpoint(sp)?;
         self.update_reference(sp);
         let u = self.proportional(m) - self.k_xi * self.xi;
-        let ranges = self.ranges();
+        let ranges = self.limits.ranges();
         let clamped = SVector::<f64, INPUTS>::from_fn(|i, _| u[i].clamp(ranges[i][0], ranges[i][1]));
         let errors = [m.airspeed() - sp.airspeed_m_s, m.altitude() - sp.altitude_m];
         for (j, e) in errors.iter().enumerate() {
@@ -1315,11 +1315,6 @@ impl Baseline {
         self.applied = self.applied * a + clamped * (1.0 - a);
         self.shape_bank(sp.phi_rad);
         Ok(self.applied())
-    }
-
-    fn ranges(&self) -> [[f64; 2]; INPUTS] {
-        let l = &self.limits;
-        [l.thrust_n, l.aileron_rad, l.elevator_rad, l.rudder_rad]
     }
 
     /// Bumpless start with an explicit setpoint: the integrators are set so that the next

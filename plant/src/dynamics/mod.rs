@@ -153,13 +153,17 @@ impl Default for ControlLimits {
 }
 
 impl ControlLimits {
+    /// The ranges in control order [F_e, δa, δe, δr].
+    pub fn ranges(&self) -> [[f64; 2]; 4] {
+        [self.thrust_n, self.aileron_rad, self.elevator_rad, self.rudder_rad]
+    }
+
     /// The first control outside its range: (name, value, [min, max]).
     pub fn violation(&self, u: &Controls) -> Option<(&'static str, f64, [f64; 2])> {
-        let ranges = [self.thrust_n, self.aileron_rad, self.elevator_rad, self.rudder_rad];
         Controls::NAMES
             .iter()
             .zip(u.to_array())
-            .zip(ranges)
+            .zip(self.ranges())
             .find(|((_, value), [lo, hi])| !(lo..=hi).contains(&value))
             .map(|((name, value), range)| (*name, value, range))
     }

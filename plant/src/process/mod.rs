@@ -197,8 +197,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
     let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(crate::model::ModelError::Modal(e)))?;
     let projection = sim::modal_projection(&p.model, &modes);
     let runtime = p.scenario.plant;
-    let ranges =
-        runtime.limits.map(|l| l.ranges()).unwrap_or_else(|| model_ranges(&ControlLimits::default()));
+    let ranges = runtime.limits.map(|l| l.ranges()).unwrap_or_else(|| ControlLimits::default().ranges());
     let mut plant = Plant {
         p,
         runtime,
@@ -222,10 +221,6 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         ranges,
     };
     plant.fly(run)
-}
-
-fn model_ranges(l: &ControlLimits) -> [[f64; 2]; 4] {
-    [l.thrust_n, l.aileron_rad, l.elevator_rad, l.rudder_rad]
 }
 
 fn check_capacity(p: &Prepared) -> Result<(), PlantError> {
