@@ -741,7 +741,7 @@ fn closed_loop_lockstep() {
         println!(
             "\nclosed loop, lockstep, full model n = 5, 10 s at 1 kHz: real-time factor {} ({} steps in {} s)",
             field("real_time_factor"),
-            field("steps"),
+            summary["steps"].as_u64().unwrap_or(0),
             field("wall_time_s")
         );
     } else {
