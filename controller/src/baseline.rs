@@ -49,7 +49,12 @@
 //! ```
 //!
 //! clamped to the [`ControlLimits`]; the integrators then advance unless that would push a
-//! saturated command further out (conditional integration, per integrator).
+//! saturated command further out (conditional integration, per integrator). The roll-off's
+//! output reaches the plant through a second first-order low-pass outside the design, the
+//! structural filter (2.5 Hz by default, [`BaselineWeights::structural_filter_hz`]): with
+//! 20 ms of input delay the law otherwise drives the 20.3 Hz fuselage-bending mode (through
+//! the elevator) and then the 7.9 Hz antisymmetric mode (through aileron and rudder) unstable.
+//! It costs 11° of phase at 0.5 Hz; the tracking figures below barely move.
 //!
 //! The reference (x_ref, u_ff) is the steady coordinated turn of the linear model, solved with
 //! the exact gravity and turn kinematics: turn rate Ω = g tan φ / V, body rates
@@ -228,6 +233,12 @@ pub struct BaselineWeights {
     /// steady turn at φ_f with roll rate φ̇_f, so a bank step does not ask for its whole error
     /// at once (a 30° step reaches 99.7 % in 10 s at 0.8 rad/s).
     pub bank_command_rad_s: f64,
+    /// Corner frequency of a second first-order low-pass between the roll-off and the plant,
+    /// outside the design (the structural filter), Hz: gain stabilization of the elastic
+    /// modes against input delay (with 20 ms the 20.3 Hz fuselage-bending mode goes unstable
+    /// through the elevator at 8 Hz and above, the 7.9 Hz antisymmetric mode through aileron
+    /// and rudder at 4 Hz). 0 leaves it out. Its lag at 0.5 Hz is 11° at 2.5 Hz.
+    pub structural_filter_hz: f64,
 }
 
 impl Default for BaselineWeights {
@@ -253,13 +264,14 @@ impl Default for BaselineWeights {
             rudder_rad: 3.0 * deg,
             roll_off_hz: 3.0,
             bank_command_rad_s: 0.8,
+            structural_filter_hz: 2.5,
         }
     }
 }
 
 impl BaselineWeights {
     /// The excursions of z in state order, and of u in input order.
-    fn excursions(&self) -> ([f64; AUGMENTED], [f64; INPUTS]) {
+    pub fn excursions(&self) -> ([f64; AUGMENTED], [f64; INPUTS]) {
         let u = [self.thrust_n, self.aileron_rad, self.elevator_rad, self.rudder_rad];
         (
             [
@@ -299,6 +311,10 @@ impl BaselineWeights {
             if !(value.is_finite() && *value > 0.0) {
                 return Err(DesignError::Weight { name, value: *value });
             }
+        }
+        let f = self.structural_filter_hz;
+        if !(f.is_finite() && f >= 0.0) {
+            return Err(DesignError::Weight { name: "structural_filter_hz", value: f });
         }
         Ok(())
     }
@@ -950,7 +966,8 @@ impl BaselineDesign {
         }
     }
 
-    fn u_trim_vector(&self) -> SVector<f64, INPUTS> {
+    /// The trim controls u₀ as a vector.
+    pub fn u_trim_vector(&self) -> SVector<f64, INPUTS> {
         SVector::from(self.u_trim.to_array())
     }
 
@@ -1175,8 +1192,12 @@ pub struct Baseline {
     k_x: SMatrix<f64, INPUTS, DESIGN_STATES>,
     k_f: SMatrix<f64, INPUTS, INPUTS>,
     k_xi: SMatrix<f64, INPUTS, INTEGRATORS>,
-    /// Roll-off outputs: the controls applied over the last period.
+    /// Roll-off outputs.
     applied: SVector<f64, INPUTS>,
+    /// Structural-filter outputs: the controls applied over the last period.
+    structural: SVector<f64, INPUTS>,
+    /// Its pole exp(−2π f_s Δt) (0: no filter).
+    structural_pole: f64,
     xi: SVector<f64, INTEGRATORS>,
     /// The shaped bank setpoint [φ_f, φ̇_f].
     bank: [f64; 2],
@@ -1195,6 +1216,12 @@ impl Baseline {
             k_f: k.fixed_columns::<INPUTS>(index::FILTER).into_owned(),
             k_xi: k.fixed_columns::<INTEGRATORS>(index::XI_AIRSPEED).into_owned(),
             applied: design.u_trim_vector(),
+            structural: design.u_trim_vector(),
+            structural_pole: if design.weights.structural_filter_hz > 0.0 {
+                (-2.0 * PI * design.weights.structural_filter_hz * design.dt_s).exp()
+            } else {
+                0.0
+            },
             design,
             limits: ControlLimits::default(),
             xi: SVector::zeros(),
@@ -1236,9 +1263,9 @@ impl Baseline {
         [self.xi[0], self.xi[1]]
     }
 
-    /// The controls applied over the last period (the roll-off outputs).
+    /// The controls applied over the last period (the structural filter's outputs).
     pub fn applied(&self) -> Controls {
-        Controls::from_array([self.applied[0], self.applied[1], self.applied[2], self.applied[3]])
+        Controls::from_array(self.structural.into())
     }
 
     /// Which commands the last call clamped, in [F_e, δa, δe, δr] order.
@@ -1257,6 +1284,7 @@ impl Baseline {
         self.xi = SVector::zeros();
         self.bank = [0.0; 2];
         self.applied = self.design.u_trim_vector();
+        self.structural = self.applied;
     }
 
     fn update_reference(&mut self, sp: &Setpoint) {
@@ -1290,10 +1318,29 @@ impl Baseline {
     /// its reference. A non-finite measurement or an out-of-range setpoint is refused and the
     /// law's state is left as it was.
     pub fn command(&mut self, m: &Measurement, sp: &Setpoint) -> Result<Controls, CommandError> {
+        let u = self.unclamped(m, sp)?;
+        Ok(self.advance(m, sp, &u))
+    }
+
+    /// The first half of [`Self::command`]: checks `m` and `sp`, brings the reference up to
+    /// `sp` and returns the law's command before clamping, u_ff − K_x (x̂ − x_ref) −
+    /// K_f (u_f − u_ff) − K_ξ ξ. The law's dynamic state is not advanced.
+    pub fn unclamped(
+        &mut self,
+        m: &Measurement,
+        sp: &Setpoint,
+    ) -> Result<SVector<f64, INPUTS>, CommandError> {
         m.validate()?;
         validate_setpoint(sp)?;
         self.update_reference(sp);
-        let u = self.proportional(m) - self.k_xi * self.xi;
+        Ok(self.proportional(m) - self.k_xi * self.xi)
+    }
+
+    /// The second half of [`Self::command`] for a command `u` (the law's, or the law's plus an
+    /// augmentation): clamps it, integrates conditionally, advances the roll-off and the
+    /// bank shaping, and returns the control to apply. `m` and `sp` must be those just given
+    /// to [`Self::unclamped`].
+    pub fn advance(&mut self, m: &Measurement, sp: &Setpoint, u: &SVector<f64, INPUTS>) -> Controls {
         let ranges = self.limits.ranges();
         let clamped = SVector::<f64, INPUTS>::from_fn(|i, _| u[i].clamp(ranges[i][0], ranges[i][1]));
         let errors = [m.airspeed() - sp.airspeed_m_s, m.altitude() - sp.altitude_m];
@@ -1313,8 +1360,31 @@ impl Baseline {
         }
         let a = self.design.closed_loop.roll_off_pole;
         self.applied = self.applied * a + clamped * (1.0 - a);
+        let b = self.structural_pole;
+        self.structural = self.structural * b + self.applied * (1.0 - b);
         self.shape_bank(sp.phi_rad);
-        Ok(self.applied())
+        self.applied()
+    }
+
+    /// The reference in force: the design-state target x_ref and the feed-forward controls
+    /// u_ff of the (shaped) setpoint last given.
+    pub fn target(&self) -> (SVector<f64, DESIGN_STATES>, SVector<f64, INPUTS>) {
+        (self.reference.x_ref, self.reference.u_ff)
+    }
+
+    /// The roll-off outputs (applied controls) as a vector.
+    pub fn applied_vector(&self) -> SVector<f64, INPUTS> {
+        self.applied
+    }
+
+    /// The integrator states as a vector.
+    pub fn integrator_vector(&self) -> SVector<f64, INTEGRATORS> {
+        self.xi
+    }
+
+    /// The control limits in force.
+    pub fn limits(&self) -> &ControlLimits {
+        &self.limits
     }
 
     /// Bumpless start with an explicit setpoint: the integrators are set so that the next
@@ -1340,6 +1410,7 @@ impl Baseline {
         self.update_reference(sp);
         let last = SVector::from(last_applied.to_array());
         self.applied = last;
+        self.structural = last;
         self.xi = self.design.reset_map * (self.proportional(m) - last);
         // The first output a u_f + (1 − a) u is off by (1 − a)(u_last − u); a change Δ of u_f
         // moves it by (a I − (1 − a) K_f) Δ.

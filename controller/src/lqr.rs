@@ -16,7 +16,7 @@
 
 use std::fmt;
 
-use nalgebra::{Cholesky, DMatrix, SymmetricEigen};
+use nalgebra::{Cholesky, DMatrix, DVector, SymmetricEigen};
 
 /// Iterations of the structured doubling algorithm at most. Each doubles the horizon, so 60
 /// covers 2⁶⁰ sample periods: far beyond the slowest closed-loop time constant of any design.
@@ -163,6 +163,41 @@ pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>,
         return Err(LqrError::NotFinite { what: "matrix exponential of [[A, B], [0, 0]] dt" });
     }
     Ok((phi, gamma))
+}
+
+/// The solution P of the continuous Lyapunov equation Aᵀ P + P A = −Q for a Hurwitz A and a
+/// symmetric Q, by the Kronecker form (I ⊗ Aᵀ + Aᵀ ⊗ I) vec P = −vec Q (one LU of an n² × n²
+/// matrix: meant for the design-time sizes here, n ≤ 30). The result is symmetrized and its
+/// residual checked to 1e-9 of max(‖P‖, ‖Q‖).
+pub fn lyap(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>, LqrError> {
+    let n = a.nrows();
+    check_shape("A", a, n, n)?;
+    check_shape("Q", q, n, n)?;
+    if a.iter().chain(q.iter()).any(|v| !v.is_finite()) {
+        return Err(LqrError::NotFinite { what: "A or Q of the Lyapunov equation" });
+    }
+    let at = a.transpose();
+    let mut kron = DMatrix::<f64>::zeros(n * n, n * n);
+    // vec(Aᵀ P + P A) in column-major order: entry (i, j) of the result is row i + n j.
+    for j in 0..n {
+        for i in 0..n {
+            let row = i + n * j;
+            for k in 0..n {
+                kron[(row, k + n * j)] += at[(i, k)];
+                kron[(row, i + n * k)] += a[(k, j)];
+            }
+        }
+    }
+    let rhs = DVector::from_iterator(n * n, q.iter().map(|v| -v));
+    let solution =
+        kron.lu().solve(&rhs).ok_or(LqrError::Singular { what: "Lyapunov equation", iteration: 0 })?;
+    let mut p = DMatrix::from_column_slice(n, n, solution.as_slice());
+    symmetrize(&mut p);
+    let residual = (&at * &p + &p * a + q).amax() / p.amax().max(q.amax()).max(f64::MIN_POSITIVE);
+    if residual.is_nan() || residual > 1e-9 {
+        return Err(LqrError::Residual { relative: residual });
+    }
+    Ok(p)
 }
 
 fn asymmetry(m: &DMatrix<f64>) -> f64 {

@@ -25,7 +25,9 @@ use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
 use schemas::wire::{controller_state, plant_flags, Command, ControllerStatus, PlantState, ReferenceProfile};
 
-use crate::baseline::{Baseline, BaselineWeights, Measurement, Setpoint, MODES};
+use crate::adaptive::FlightLaw;
+use crate::baseline::{BaselineWeights, Measurement, Setpoint, MODES};
+use crate::metrics::{Metrics, MetricsSample, WING_COMPONENTS};
 
 /// How long to sleep on the state event before checking for signals and a vanished plant.
 const POLL: Duration = Duration::from_millis(100);
@@ -41,9 +43,9 @@ pub struct ControllerArgs {
     /// iceoryx2 domain (the plant's).
     #[arg(long, default_value = "gtm")]
     pub prefix: String,
-    /// Control law (the scenario's `[controller] law` when absent).
-    #[arg(long, value_enum)]
-    pub law: Option<LawArg>,
+    /// Control law: baseline, mrac or ocm (the scenario's `[controller] law` when absent).
+    #[arg(long, value_parser = Law::parse)]
+    pub law: Option<Law>,
     /// Controller id carried in every command (non-zero; the process id when absent).
     #[arg(long)]
     pub id: Option<u32>,
@@ -68,13 +70,11 @@ pub struct ControllerArgs {
     /// No messages on stderr but errors.
     #[arg(long)]
     pub quiet: bool,
-}
-
-/// `--law`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum LawArg {
-    /// LQR with integral action on the reduced model.
-    Baseline,
+    /// Do not fly: design the laws, estimate the time-delay margins of MRAC and OCM over a
+    /// grid of Γ and ν on the linear design model with the elevator effectiveness halved
+    /// (see `controller::margins`), write them as JSON to this file and exit.
+    #[arg(long, value_name = "FILE.json")]
+    pub margins: Option<PathBuf>,
 }
 
 /// Why the controller stopped with an error.
@@ -150,12 +150,19 @@ pub struct ControllerReport {
     pub sim_time_s: f64,
     /// Why it ended.
     pub ending: Option<Ending>,
-    /// The log: time, setpoint (4), shaped bank command, measured (4), command (4).
-    pub log: Vec<[f64; 14]>,
+    /// The law flown.
+    pub law: Option<Law>,
+    /// Figures of merit against the reference model, loads and elastic response.
+    pub metrics: Metrics,
+    /// The log: the columns of [`LOG_COLUMNS`].
+    pub log: Vec<[f64; LOG_WIDTH]>,
 }
 
 /// Columns of `controller.csv`.
-pub const LOG_COLUMNS: [&str; 14] = [
+pub const LOG_WIDTH: usize = 19;
+
+/// Columns of `controller.csv`.
+pub const LOG_COLUMNS: [&str; LOG_WIDTH] = [
     "time_s",
     "theta_ref_rad",
     "phi_ref_rad",
@@ -170,12 +177,17 @@ pub const LOG_COLUMNS: [&str; 14] = [
     "aileron_rad",
     "elevator_rad",
     "rudder_rad",
+    "theta_model_rad",
+    "phi_model_rad",
+    "adaptive_aileron_rad",
+    "adaptive_elevator_rad",
+    "parameter_norm",
 ];
 
 fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     let (scenario, source, _) =
         load_flight(args.scenario.as_deref()).map_err(|e| ControllerError::Setup(e.to_string()))?;
-    let law = args.law.map(|_| Law::Baseline).unwrap_or(scenario.controller.law);
+    let law = args.law.unwrap_or(scenario.controller.law);
     let id = args.id.unwrap_or(std::process::id()).max(1);
     if args.id == Some(0) {
         return Err(ControllerError::Setup("--id 0: controller ids are non-zero".into()));
@@ -192,6 +204,7 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     let started = Instant::now();
     let data = plant::data::AircraftData::from_file_or_gtm(scenario.model.data.as_deref())
         .map_err(|e| ControllerError::Setup(format!("{source}: {e}")))?;
+    let wings = wing_beams(&data).map_err(|e| ControllerError::Setup(format!("{source}: {e}")))?;
     let dt = 1.0 / scenario.integrator.coupling_rate_hz;
     let design = crate::BaselineDesign::from_data(
         data,
@@ -203,6 +216,9 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
         BaselineWeights::default(),
     )
     .map_err(|e| ControllerError::Setup(format!("{source}: design of the {} law: {e}", law.name())))?;
+    if let Some(path) = &args.margins {
+        return write_margins(path, &design, &scenario.controller.adaptive);
+    }
     if !args.quiet {
         eprintln!(
             "gtm-controller {id}: {} law designed on the reduced model (m = {}) in {:.2} s",
@@ -211,7 +227,8 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
             started.elapsed().as_secs_f64()
         );
     }
-    let mut baseline = Baseline::new(design);
+    let mut flight_law = FlightLaw::new(design, law, &scenario.controller.adaptive)
+        .map_err(|e| ControllerError::Setup(format!("{source}: design of the {} law: {e}", law.name())))?;
     if let Some(priority) = args.rt_priority {
         if let Err(e) = schemas::request_realtime_priority(priority) {
             eprintln!("gtm-controller {id}: {e}; running at normal priority");
@@ -221,7 +238,7 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     if !(reference_wait.is_finite() && (0.0..=60.0).contains(&reference_wait)) {
         return Err(ControllerError::Setup(format!("--reference-wait {reference_wait}: must be 0 to 60 s")));
     }
-    let report = answer(args, id, law, &mut baseline, reference_wait)?;
+    let report = answer(args, id, &mut flight_law, wings, reference_wait)?;
     if !args.quiet {
         print_report(id, &report);
     }
@@ -229,6 +246,37 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
         write_outputs(out, &report)?;
     }
     Ok(())
+}
+
+/// Γ of the margin sweep (the default Γ is 0.25).
+const MARGIN_GAMMAS: [f64; 4] = [0.25, 1.0, 4.0, 16.0];
+/// ν of the margin sweep.
+const MARGIN_NUS: [f64; 3] = [0.1, 0.5, 2.0];
+/// Largest delay the sweep looks for, s.
+const MARGIN_MAX_DELAY_S: f64 = 0.4;
+
+fn write_margins(
+    path: &Path,
+    design: &crate::BaselineDesign,
+    config: &schemas::config::AdaptiveConfig,
+) -> Result<(), ControllerError> {
+    let trial = crate::margins::LinearTrial::default();
+    let cells =
+        crate::margins::margin_sweep(design, config, &trial, &MARGIN_GAMMAS, &MARGIN_NUS, MARGIN_MAX_DELAY_S)
+            .map_err(|e| ControllerError::Setup(format!("margin sweep: {e}")))?;
+    let json = serde_json::json!({
+        "trial": {
+            "effectiveness": trial.effectiveness,
+            "duration_s": trial.duration_s,
+            "pitch_doublet_rad": trial.pitch_doublet_rad,
+            "max_delay_s": MARGIN_MAX_DELAY_S,
+        },
+        "theta_max": config.theta_max,
+        "filter_hz": config.filter_hz,
+        "cells": cells,
+    });
+    let text = serde_json::to_string_pretty(&json).unwrap_or_default() + "\n";
+    std::fs::write(path, text).map_err(|e| ControllerError::Output(format!("{}: {e}", path.display())))
 }
 
 /// The process's ports.
@@ -239,11 +287,24 @@ struct Ports {
     reference: services::Receiver<ReferenceProfile>,
 }
 
+/// The beam indices of the scored wings ([`WING_COMPONENTS`]) in the data's component order
+/// (the order of the state sample's beams).
+fn wing_beams(data: &plant::data::AircraftData) -> Result<[usize; 2], String> {
+    let mut beams = [0; 2];
+    for (slot, name) in beams.iter_mut().zip(WING_COMPONENTS) {
+        *slot =
+            data.components.iter().position(|c| c.name == name).ok_or_else(|| {
+                format!("component '{name}': not in the data set (its root moment is scored)")
+            })?;
+    }
+    Ok(beams)
+}
+
 fn answer(
     args: &ControllerArgs,
     id: u32,
-    law: Law,
-    baseline: &mut Baseline,
+    law: &mut FlightLaw,
+    wings: [usize; 2],
     reference_wait_s: f64,
 ) -> Result<ControllerReport, ControllerError> {
     let node = services::node(&args.prefix, &format!("gtm-controller-{id}"))?;
@@ -253,7 +314,7 @@ fn answer(
         status: services::controller_status_sender(&node)?,
         reference: services::reference_receiver(&node)?,
     };
-    let mut report = ControllerReport::default();
+    let mut report = ControllerReport { law: Some(law.law()), ..ControllerReport::default() };
     let mut profile = wait_for_profile(&ports, reference_wait_s, &mut report)?;
     let Some(first) = next_state(&ports, Duration::from_secs_f64(args.connect_timeout), 0, &mut report)?
     else {
@@ -266,8 +327,8 @@ fn answer(
     };
     let epoch = first.authority_epoch + 1;
     let mut status =
-        ControllerStatus { controller_id: id, epoch, law: law.code(), ..ControllerStatus::default() };
-    let mut hold = start_bumpless(baseline, &first, profile.as_ref())
+        ControllerStatus { controller_id: id, epoch, law: law.law().code(), ..ControllerStatus::default() };
+    let mut hold = start_bumpless(law, &first, profile.as_ref())
         .map_err(|e| ControllerError::Setup(format!("bumpless start: {e}")))?;
     let mut state = first;
     let mut last_command = Controls::from_array(first.applied_controls);
@@ -280,7 +341,7 @@ fn answer(
         }
         let sp = setpoint(profile.as_ref(), &hold, state.header.sim_time_s);
         let m = measurement(&state);
-        let u = match baseline.command(&m, &sp) {
+        let u = match law.command(&m, &sp) {
             Ok(u) => u,
             Err(e) => {
                 // The law refused (a measurement or setpoint outside its range): answer with the
@@ -312,7 +373,7 @@ fn answer(
         };
         ports.commands.send(&c)?;
         report.commands_sent += 1;
-        track(&mut report, &state, &sp, baseline.shaped_bank()[0], &u, args.log_every);
+        track(&mut report, &state, &sp, law, wings, &u, args.log_every);
         status.state = controller_state::ACTIVE;
         publish_status(&ports, &mut status, &report, &state, &sp)?;
         if state.flags & plant_flags::FINISHED != 0 {
@@ -332,7 +393,7 @@ fn answer(
         }
         if next.applied_command_sequence == 0 && next.flags & plant_flags::FAILSAFE != 0 {
             // The plant held its failsafe: start again from what it applied.
-            hold = start_bumpless(baseline, &next, profile.as_ref()).unwrap_or(hold);
+            hold = start_bumpless(law, &next, profile.as_ref()).unwrap_or(hold);
         }
         state = next;
     }
@@ -445,7 +506,7 @@ fn setpoint(profile: Option<&ReferenceProfile>, hold: &Setpoint, t: f64) -> Setp
 /// Initializes the law from the plant's last applied command; returns the hold setpoint used
 /// until a profile arrives.
 fn start_bumpless(
-    baseline: &mut Baseline,
+    law: &mut FlightLaw,
     s: &PlantState,
     profile: Option<&ReferenceProfile>,
 ) -> Result<Setpoint, crate::CommandError> {
@@ -453,10 +514,10 @@ fn start_bumpless(
     let last = Controls::from_array(s.applied_controls);
     match profile.and_then(|p| p.at(s.header.sim_time_s)) {
         Some(sp) => {
-            baseline.reset_from_with(&m, &sp, &last)?;
+            law.reset_from_with(&m, &sp, &last)?;
             Ok(sp)
         }
-        None => baseline.reset_from(&m, &last),
+        None => law.reset_from(&m, &last),
     }
 }
 
@@ -473,10 +534,24 @@ fn track(
     report: &mut ControllerReport,
     s: &PlantState,
     sp: &Setpoint,
-    phi_cmd: f64,
+    law: &FlightLaw,
+    wings: [usize; 2],
     u: &Controls,
     log_every: u64,
 ) {
+    let phi_cmd = law.shaped_bank()[0];
+    let model_error = law.model_error();
+    let command = u.to_array();
+    let modes = (s.n_modes as usize).min(s.modal_amplitude.len());
+    report.metrics.record(&MetricsSample {
+        time_s: s.header.sim_time_s,
+        model_error: &model_error,
+        command: &command,
+        wing_root_moment_nm: wings.map(|i| s.root_bending_moment_nm[i]),
+        modal_amplitude: &s.modal_amplitude[..modes],
+        modal_rate: &s.modal_rate[..modes],
+        parameter_norm: law.parameter_norm(),
+    });
     let [a, b, c, d] = errors(s, sp);
     let e = [a, b, c, d, s.euler_rad[0] - phi_cmd];
     let dt = if report.commands_sent <= 1 { 0.0 } else { s.header.sim_time_s - report.sim_time_s };
@@ -486,7 +561,8 @@ fn track(
     }
     report.sim_time_s = s.header.sim_time_s;
     if (report.commands_sent - 1).is_multiple_of(log_every) {
-        let u = u.to_array();
+        let u = command;
+        let u_ad = law.adaptive_command();
         report.log.push([
             s.header.sim_time_s,
             sp.theta_rad,
@@ -502,6 +578,11 @@ fn track(
             u[1],
             u[2],
             u[3],
+            s.euler_rad[1] + model_error[1],
+            s.euler_rad[0] + model_error[0],
+            u_ad[1],
+            u_ad[2],
+            law.parameter_norm(),
         ]);
     }
 }
@@ -563,6 +644,8 @@ pub fn summary_json(r: &ControllerReport) -> serde_json::Value {
             "rms_error": rms,
             "peak_error": r.peak_error,
         },
+        "law": r.law.map(Law::name),
+        "metrics": r.metrics,
     })
 }
 

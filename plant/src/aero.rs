@@ -11,6 +11,8 @@
 //!
 //! entering the generalized forces as J_Pᵀ f (Eqs. 19–26). The twist term θ_s·(n × ĉ)
 //! carries the cos Λ factor and the bending-slope term that the paper's Eq. (29) leaves out.
+//! A data set's span-wise `lift_factor` segments scale c_l0, c_lα and c_lδ of the strips
+//! they cover (a damaged stretch of wing); the drag is left as it is.
 //!
 //! The strips' Jacobians are stacked by row, so one evaluation is a handful of
 //! matrix–vector products over all strips: P_a q (a = x, y, z), (Σ n_a P_a) q̇,
@@ -18,7 +20,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::data::{AircraftData, ControlInput};
+use crate::data::{AeroData, AircraftData, ControlInput};
 use crate::structure::quadrature::{beam_rule, QuadratureOptions};
 use crate::structure::Structure;
 
@@ -109,6 +111,27 @@ pub struct StripCoefficients {
     pub cl_delta: [f64; 3],
 }
 
+impl StripCoefficients {
+    /// The coefficients of a strip at fraction `xi` of the beam: the beam's section values,
+    /// the c_lδ of the surfaces covering `xi`, and the lift (c_l0, c_lα, c_lδ; not the drag)
+    /// scaled by the data's lift factor there.
+    fn of(aero: &AeroData, xi: f64) -> Self {
+        let lift = aero.lift_factor_at(xi);
+        let mut cl_delta = [0.0; 3];
+        for s in aero.surfaces.iter().filter(|s| (s.from..=s.to).contains(&xi)) {
+            cl_delta[surface_index(s.input)] += lift * s.cl_delta;
+        }
+        StripCoefficients {
+            cl0: lift * aero.cl0,
+            cl_alpha: lift * aero.cl_alpha,
+            cd0: aero.cd0,
+            cd_alpha: aero.cd_alpha,
+            incidence: aero.incidence,
+            cl_delta,
+        }
+    }
+}
+
 /// The body x axis: the chord direction ĉ of every strip.
 const CHORD_DIRECTION: Vector3<f64> = Vector3::new(1.0, 0.0, 0.0);
 
@@ -144,7 +167,7 @@ pub struct AeroGeometryError {
 
 impl StripSet {
     /// Cuts every lifting beam into strips at the quadrature points of `quadrature` between the
-    /// breaks (strip start, section stations, control-surface edges, tip).
+    /// breaks (strip start, section stations, control-surface and lift-factor edges, tip).
     pub fn build(
         data: &AircraftData,
         structure: &Structure,
@@ -169,6 +192,7 @@ impl StripSet {
             let mut breaks: Vec<f64> = std::iter::once(aero.strips_from)
                 .chain(c.sections.iter().map(|s| s.x))
                 .chain(aero.surfaces.iter().flat_map(|s| [s.from, s.to]))
+                .chain(aero.lift_factor.iter().flat_map(|s| [s.from, s.to]))
                 .filter(|x| *x >= aero.strips_from)
                 .collect();
             breaks.sort_by(f64::total_cmp);
@@ -179,18 +203,7 @@ impl StripSet {
                 let xi = x / c.length;
                 let chord = c.section_at(xi).chord.unwrap_or(0.0);
                 let offset = CHORD_DIRECTION * (aero.ac_ahead_of_ea * chord);
-                let mut cl_delta = [0.0; 3];
-                for s in aero.surfaces.iter().filter(|s| (s.from..=s.to).contains(&xi)) {
-                    cl_delta[surface_index(s.input)] += s.cl_delta;
-                }
-                let coefficients = StripCoefficients {
-                    cl0: aero.cl0,
-                    cl_alpha: aero.cl_alpha,
-                    cd0: aero.cd0,
-                    cd_alpha: aero.cd_alpha,
-                    incidence: aero.incidence,
-                    cl_delta,
-                };
+                let coefficients = StripCoefficients::of(aero, xi);
                 strips.push(StripSpec {
                     beam: i,
                     x,

@@ -290,10 +290,38 @@ fn line_panel(
     time: &[f64],
     series: &[(String, Vec<f64>)],
 ) -> Result<(), String> {
-    let (t0, t1) = bounds(time.iter().copied());
-    let (lo, hi) = bounds(series.iter().flat_map(|(_, v)| v.iter().copied()));
+    let curves: Vec<Curve> = series
+        .iter()
+        .map(|(name, values)| Curve {
+            name: name.clone(),
+            points: time.iter().copied().zip(values.iter().copied()).collect(),
+        })
+        .collect();
+    xy_panel(area, title, &curves, None)
+}
+
+/// A named curve of (t, value) points.
+pub struct Curve {
+    /// Legend entry.
+    pub name: String,
+    /// The points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel of curves; `range` fixes the value axis (values outside are clipped to it),
+/// otherwise it spans the finite values.
+fn xy_panel(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    title: &str,
+    curves: &[Curve],
+    range: Option<(f64, f64)>,
+) -> Result<(), String> {
+    let finite = |c: &Curve| c.points.clone().into_iter().filter(|(t, v)| t.is_finite() && v.is_finite());
+    let (t0, t1) = bounds(curves.iter().flat_map(|c| finite(c).map(|p| p.0)));
+    let (lo, hi) = range.unwrap_or_else(|| bounds(curves.iter().flat_map(|c| finite(c).map(|p| p.1))));
     let pad = ((hi - lo).abs() * 0.05).max(1e-9 * hi.abs().max(1.0));
     let (lo, hi) = if lo.is_finite() { (lo - pad, hi + pad) } else { (-1.0, 1.0) };
+    let t0 = if t0.is_finite() { t0 } else { 0.0 };
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 15))
         .margin(8)
@@ -307,15 +335,15 @@ fn line_panel(
         .label_style(("sans-serif", 11))
         .draw()
         .map_err(|e| e.to_string())?;
-    for (k, (name, values)) in series.iter().enumerate() {
+    for (k, curve) in curves.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
         chart
             .draw_series(LineSeries::new(
-                time.iter().copied().zip(values.iter().copied()),
+                finite(curve).map(|(t, v)| (t, v.clamp(lo, hi))),
                 color.stroke_width(1),
             ))
             .map_err(|e| e.to_string())?
-            .label(name.clone())
+            .label(curve.name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], color));
     }
     chart
@@ -325,4 +353,28 @@ fn line_panel(
         .label_font(("sans-serif", 10))
         .draw()
         .map_err(|e| e.to_string())
+}
+
+/// A panel of [`curve_panels`]: its title, curves, and a fixed value range (values outside
+/// are clipped) or `None` for the range of the finite values.
+pub struct CurvePanel {
+    /// Caption.
+    pub title: String,
+    /// What it draws.
+    pub curves: Vec<Curve>,
+    /// The value axis.
+    pub range: Option<(f64, f64)>,
+}
+
+/// Panels of curves on a grid of `rows` × 2, for comparing runs whose time bases differ
+/// (`gtm compare`).
+pub fn curve_panels(panels: &[CurvePanel], rows: usize, path: &Path) -> Result<(), CliError> {
+    register_embedded_font();
+    let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
+    let root = SVGBackend::new(path, (1400, 350 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    for (area, panel) in root.split_evenly((rows, 2)).iter().zip(panels) {
+        xy_panel(area, &panel.title, &panel.curves, panel.range).map_err(err)?;
+    }
+    root.present().map_err(|e| err(e.to_string()))
 }

@@ -111,6 +111,7 @@ pub fn goland() -> AircraftData {
                 ac_ahead_of_ea: GOLAND_AC_AHEAD_OF_EA,
                 strips_from: 0.0,
                 surfaces: Vec::new(),
+                lift_factor: Vec::new(),
             }),
         }],
     }

@@ -121,6 +121,10 @@ pub enum Law {
     /// LQR with integral action on the reduced model.
     #[default]
     Baseline,
+    /// The baseline augmented by direct model-reference adaptive control (ν = 0).
+    Mrac,
+    /// The baseline augmented by MRAC with Nguyen's optimal control modification (ν > 0).
+    Ocm,
 }
 
 impl Law {
@@ -128,6 +132,8 @@ impl Law {
     pub fn code(self) -> u32 {
         match self {
             Self::Baseline => 1,
+            Self::Mrac => 2,
+            Self::Ocm => 3,
         }
     }
 
@@ -135,7 +141,60 @@ impl Law {
     pub fn name(self) -> &'static str {
         match self {
             Self::Baseline => "baseline",
+            Self::Mrac => "mrac",
+            Self::Ocm => "ocm",
         }
+    }
+
+    /// All laws, in code order.
+    pub const ALL: [Self; 3] = [Self::Baseline, Self::Mrac, Self::Ocm];
+
+    /// The law of a lower-case name (as `--law` takes it); the error lists the names.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|l| l.name() == name).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|l| l.name()).collect();
+            format!("'{name}': not a control law (one of {})", names.join(", "))
+        })
+    }
+}
+
+/// `[controller.adaptive]`: the adaptive augmentation of the MRAC and OCM laws,
+///
+///   Θ̇ = −Γ Φ(x) (eᵀ P B − ν Φ(x)ᵀ Θ Bᵀ P A_m⁻¹ B),   u = u_bl − Θᵀ Φ(x),
+///
+/// with e the rigid-body tracking error against the reference model and Φ the regressor,
+/// both in the Bryson-scaled units of the baseline design (an error of one allowed
+/// excursion is 1). The defaults are the ones `gtm compare` is run with.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveConfig {
+    /// Adaptation rate Γ = γ I, 1/s.
+    pub gamma: f64,
+    /// OCM modification parameter ν of the `ocm` law (the `mrac` law uses ν = 0).
+    pub nu: f64,
+    /// Projection bound: every column θ_j of Θ stays in the ball ‖θ_j‖ ≤ theta_max.
+    pub theta_max: f64,
+    /// Corner frequency of the second-order low-pass through which the tracking error and
+    /// the regressor pass before they reach the adaptive law, Hz: below the first elastic
+    /// mode, so that structural vibration does not drive the adaptation.
+    pub filter_hz: f64,
+}
+
+impl Default for AdaptiveConfig {
+    fn default() -> Self {
+        Self { gamma: 0.25, nu: 0.5, theta_max: 1.5, filter_hz: 1.5 }
+    }
+}
+
+impl AdaptiveConfig {
+    /// Checks the ranges; the error names the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("controller.adaptive.gamma", self.gamma, 1e6)?;
+        if !(self.nu.is_finite() && (0.0..=100.0).contains(&self.nu)) {
+            return Err(refuse("controller.adaptive.nu", format!("{}: must be 0 to 100", self.nu)));
+        }
+        positive("controller.adaptive.theta_max", self.theta_max, 1e3)?;
+        positive("controller.adaptive.filter_hz", self.filter_hz, 100.0)
     }
 }
 
@@ -149,11 +208,18 @@ pub struct ControllerRuntime {
     pub reduced_modes: usize,
     /// How long to wait at start for a reference profile before holding trim, s.
     pub reference_wait_s: f64,
+    /// The adaptive augmentation (laws `mrac` and `ocm`).
+    pub adaptive: AdaptiveConfig,
 }
 
 impl Default for ControllerRuntime {
     fn default() -> Self {
-        Self { law: Law::Baseline, reduced_modes: 2, reference_wait_s: 0.0 }
+        Self {
+            law: Law::Baseline,
+            reduced_modes: 2,
+            reference_wait_s: 0.0,
+            adaptive: AdaptiveConfig::default(),
+        }
     }
 }
 
@@ -170,6 +236,6 @@ impl ControllerRuntime {
             let reason = format!("{}: must be 0 to 60", self.reference_wait_s);
             return Err(refuse("controller.reference_wait_s", reason));
         }
-        Ok(())
+        self.adaptive.validate()
     }
 }

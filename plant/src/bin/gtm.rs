@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use plant::cli::compare::{run_compare, CompareArgs};
 use plant::cli::flight::FlightArgs;
 use plant::cli::fly::{run_fly, FlyArgs};
 use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
@@ -14,6 +15,7 @@ use plant::cli::modes::{run_modes, ModesArgs};
 use plant::cli::report::run_report;
 use plant::cli::sim::run_sim;
 use plant::cli::trim::run_trim;
+use schemas::config::Law;
 
 /// The flexible Generic Transport Model (Tuzcu & Nguyen, AIAA 2010-2622).
 #[derive(Parser, Debug)]
@@ -134,6 +136,32 @@ enum Command {
         /// below (needs root or CAP_SYS_NICE; normal priority otherwise).
         #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
         rt_priority: Option<i32>,
+        /// Control law (baseline, mrac, ocm), instead of the scenario's `[controller] law`.
+        #[arg(long, value_parser = Law::parse)]
+        law: Option<Law>,
+    },
+    /// Fly every scenario of a directory with each law (lockstep, through the processes) and
+    /// compare: tables, plots and the time-delay margins of MRAC and OCM.
+    Compare {
+        /// Directory of scenario files (*.toml), e.g. plant/scenarios/adaptive.
+        #[arg(long, value_name = "DIR")]
+        scenarios: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "compare")]
+        out: PathBuf,
+        /// Laws to fly, comma-separated.
+        #[arg(long, value_delimiter = ',', value_parser = Law::parse, default_value = "baseline,mrac,ocm")]
+        laws: Vec<Law>,
+        /// Skip the plots.
+        #[arg(long)]
+        no_plots: bool,
+        /// Skip the time-delay margin sweep.
+        #[arg(long)]
+        no_margins: bool,
+        /// iceoryx2 domain prefix of the flights (`<prefix>_<scenario>_<law>` indices); a
+        /// fresh one when absent.
+        #[arg(long)]
+        prefix: Option<String>,
     },
     /// Markdown report with plots: this model's trim, eigenvalues and modes beside the paper's.
     Report {
@@ -168,8 +196,11 @@ fn main() -> ExitCode {
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
-        Command::Fly { scenario, out, lockstep, prefix, no_plots, rt_priority } => {
-            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots, rt_priority })
+        Command::Compare { scenarios, out, laws, no_plots, no_margins, prefix } => {
+            run_compare(&CompareArgs { scenarios, out, laws, plots: !no_plots, margins: !no_margins, prefix })
+        }
+        Command::Fly { scenario, out, lockstep, prefix, no_plots, rt_priority, law } => {
+            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots, rt_priority, law })
         }
     };
     match result {

@@ -30,6 +30,8 @@ pub struct FlyArgs {
     pub plots: bool,
     /// SCHED_FIFO priority of the plant (the controller gets one less), real time only.
     pub rt_priority: Option<i32>,
+    /// The control law, instead of the scenario's `[controller] law`.
+    pub law: Option<schemas::config::Law>,
 }
 
 fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
@@ -37,7 +39,7 @@ fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
 }
 
 /// The executable `name` beside the running one.
-fn sibling(name: &str) -> Result<PathBuf, CliError> {
+pub(crate) fn sibling(name: &str) -> Result<PathBuf, CliError> {
     let exe = std::env::current_exe().map_err(|e| fail("gtm", format!("cannot locate itself: {e}")))?;
     let path = exe.with_file_name(name);
     if path.is_file() {
@@ -94,6 +96,9 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
     let mut children = Children(Vec::new());
     let mut controller = common(&controller_exe);
     controller.args(["--reference-wait", "10"]);
+    if let Some(law) = args.law {
+        controller.args(["--law", law.name()]);
+    }
     let mut plant = common(&plant_exe);
     plant.args(["--mode", mode]);
     if let (Some(p), false) = (args.rt_priority, args.lockstep) {
@@ -173,12 +178,12 @@ fn terminate_running(children: &Children, done: &[Option<ExitStatus>]) {
     }
 }
 
-fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
+pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
     let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
     serde_json::from_str(&text).map_err(|e| fail(&path.display().to_string(), e))
 }
 
-fn read_log(path: &Path) -> Result<Log, CliError> {
+pub(crate) fn read_log(path: &Path) -> Result<Log, CliError> {
     let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
     Log::from_csv(&text, &path.display().to_string()).map_err(|e| fail(&path.display().to_string(), e))
 }

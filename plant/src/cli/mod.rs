@@ -1,6 +1,7 @@
 //! The library side of the `gtm` command: each subcommand is a function that returns what it
 //! prints, so tests can drive it without a process.
 
+pub mod compare;
 pub mod flight;
 pub mod fly;
 pub mod linearize;

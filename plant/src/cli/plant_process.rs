@@ -73,7 +73,10 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
     if let Some(out) = &args.out {
         write_outputs(out, &report, args.mode)?;
     }
-    Ok(())
+    match report.diverged_at_s {
+        Some(t) => Err(PlantError::Diverged(t)),
+        None => Ok(()),
+    }
 }
 
 fn write_outputs(out: &std::path::Path, report: &process::PlantReport, mode: Mode) -> Result<(), PlantError> {

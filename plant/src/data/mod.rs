@@ -4,12 +4,14 @@
 //! field names are the ones of MODEL.md §11 and are what error messages quote, so a user can
 //! find the offending entry in the file.
 
+mod fault;
 mod reader;
 mod validate;
 
 use std::fmt;
 use std::path::Path;
 
+pub use fault::{AircraftFault, FaultError};
 pub use reader::parse_aircraft;
 
 /// The notional full-scale GTM shipped with the project (MODEL.md §11), embedded in the binary.
@@ -117,6 +119,29 @@ pub struct AeroData {
     pub strips_from: f64,
     /// Control surfaces on this beam.
     pub surfaces: Vec<ControlSurface>,
+    /// Span-wise factors on the section lift (c_l0, c_lα and every c_lδ; drag unchanged), e.g.
+    /// a damaged stretch of wing; where segments overlap their factors multiply. Empty when
+    /// absent (the whole span at factor 1).
+    pub lift_factor: Vec<LiftFactor>,
+}
+
+/// A span-wise segment of a lifting beam whose section lift is scaled.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LiftFactor {
+    /// Start of the segment, fraction of L.
+    pub from: f64,
+    /// End of the segment, fraction of L.
+    pub to: f64,
+    /// Factor on c_l0, c_lα and the c_lδ of the strips in the segment (≥ 0).
+    pub factor: f64,
+}
+
+impl AeroData {
+    /// The product of the lift factors of the segments containing `xi` (fraction of L); 1
+    /// outside every segment.
+    pub fn lift_factor_at(&self, xi: f64) -> f64 {
+        self.lift_factor.iter().filter(|s| (s.from..=s.to).contains(&xi)).map(|s| s.factor).product()
+    }
 }
 
 /// A span-wise segment where a control input changes the section lift.
@@ -251,6 +276,21 @@ impl Section {
 }
 
 impl ComponentData {
+    /// The mean aerodynamic chord c̄ = ∫c² dx / ∫c dx over the whole beam (root to tip), m,
+    /// exact for the linearly interpolated chord table; `None` when the sections carry no
+    /// chord. For a straight beam dx is proportional to the span-wise dy, so this is the
+    /// planform's ∫c² dy / ∫c dy.
+    pub fn mean_aerodynamic_chord(&self) -> Option<f64> {
+        let (mut area, mut second) = (0.0, 0.0);
+        for pair in self.sections.windows(2) {
+            let (a, b) = (pair[0].chord?, pair[1].chord?);
+            let h = (pair[1].x - pair[0].x) * self.length;
+            area += 0.5 * h * (a + b);
+            second += h * (a * a + a * b + b * b) / 3.0;
+        }
+        (area > 0.0).then(|| second / area)
+    }
+
     /// Section properties at fraction `xi` of the length (linear interpolation, clamped to the table).
     pub fn section_at(&self, xi: f64) -> Section {
         let s = &self.sections;

@@ -8,7 +8,7 @@ use serde_json::{Map, Value};
 
 use super::{
     AeroData, AircraftData, ComponentData, ControlInput, ControlSurface, DataError, FlightCondition,
-    LumpedMass, Section,
+    LiftFactor, LumpedMass, Section,
 };
 
 /// Parses JSON text into [`AircraftData`] (structure only; see `validate` for the physics).
@@ -95,9 +95,18 @@ fn aero(f: &mut Fields) -> Result<AeroData, DataError> {
         surfaces: f
             .opt(|f| f.array("surfaces", |v, c| object_at(v, c, surface)), "surfaces")?
             .unwrap_or_default(),
+        lift_factor: f
+            .opt(|f| f.array("lift_factor", |v, c| object_at(v, c, lift_factor)), "lift_factor")?
+            .unwrap_or_default(),
     };
     f.finish()?;
     Ok(a)
+}
+
+fn lift_factor(f: &mut Fields) -> Result<LiftFactor, DataError> {
+    let l = LiftFactor { from: f.number("from")?, to: f.number("to")?, factor: f.number("factor")? };
+    f.finish()?;
+    Ok(l)
 }
 
 fn surface(f: &mut Fields) -> Result<ControlSurface, DataError> {

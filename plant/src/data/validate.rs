@@ -201,6 +201,20 @@ fn check_aero(c: &ComponentData) -> FieldResult {
             return Err((f("to"), format!("{} must be greater than from = {}", s.to, s.from)));
         }
     }
+    check_lift_factors(&a.lift_factor)
+}
+
+/// Each lift-factor segment lies on the beam, runs forwards and has a factor of at least 0.
+fn check_lift_factors(segments: &[super::LiftFactor]) -> FieldResult {
+    for (i, s) in segments.iter().enumerate() {
+        let f = |name: &str| format!("aero.lift_factor[{i}].{name}");
+        unit_interval(s.from).map_err(|r| (f("from"), r))?;
+        unit_interval(s.to).map_err(|r| (f("to"), r))?;
+        non_negative(s.factor).map_err(|r| (f("factor"), r))?;
+        if s.to <= s.from {
+            return Err((f("to"), format!("{} must be greater than from = {}", s.to, s.from)));
+        }
+    }
     Ok(())
 }
 

@@ -134,6 +134,9 @@ pub struct PlantReport {
     pub wall_time_s: f64,
     /// Stopped by SIGINT/SIGTERM before the end.
     pub interrupted: bool,
+    /// The state stopped being finite at this time, s: the flight diverged (the log and the
+    /// counters cover it up to there).
+    pub diverged_at_s: Option<f64>,
     /// The decimated log (same columns as `gtm sim`).
     pub log: sim::Log,
     /// ω·h of the stiffest mode at the macro and elastic step.
@@ -179,6 +182,8 @@ struct Plant<'a> {
     failsafe: bool,
     applied: (Controls, u64),
     ranges: [[f64; 2]; 4],
+    /// The scenario's input delay between the clamped controls and the integrator.
+    delay: sim::ControlDelay,
 }
 
 /// Runs the plant in its own node of domain `prefix` until the scenario's end or SIGINT/SIGTERM.
@@ -219,6 +224,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         failsafe: false,
         applied: (p.trim.controls, 0),
         ranges,
+        delay: p.control_delay(),
     };
     plant.fly(run)
 }
@@ -256,6 +262,7 @@ impl Plant<'_> {
         let columns = sim::log_columns(model);
         let mut rows = Vec::with_capacity(columns.len() * (steps / log_every + 2) as usize);
         let mut interrupted = false;
+        let mut diverged_at_s = None;
         self.publish_state(0, integrator.state(), 0.0, 0)?;
         let mut clock: Option<Instant> = None;
         // The wall time counts from the first answer (not the controller's start-up).
@@ -291,7 +298,8 @@ impl Plant<'_> {
             }
             integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
             if !integrator.state().iter().all(|v| v.is_finite()) {
-                return Err(PlantError::Diverged(t + period));
+                diverged_at_s = Some(t + period);
+                break;
             }
             self.stats.steps += 1;
             k += 1;
@@ -315,7 +323,7 @@ impl Plant<'_> {
         if steps > 0 && k == steps {
             push_log_row(&mut rows, &self.sample, &self.applied.0);
         }
-        if interrupted {
+        if interrupted || diverged_at_s.is_some() {
             // Tell the controllers the flight is over.
             self.sample.flags |= plant_flags::FINISHED;
             self.sample.header.sequence += 1;
@@ -334,6 +342,7 @@ impl Plant<'_> {
             sim_time_s: k as f64 * period,
             wall_time_s: wall,
             interrupted,
+            diverged_at_s,
             log: sim::Log {
                 columns: columns.clone(),
                 rows: rows.chunks(columns.len()).map(<[f64]>::to_vec).collect(),
@@ -427,7 +436,8 @@ impl Plant<'_> {
     }
 
     /// The controls for the step from `t`: the command (or the failsafe hold) plus the
-    /// scenario's open-loop inputs, clamped to the limits.
+    /// scenario's open-loop inputs, clamped to the limits, then delayed by the scenario's
+    /// input delay (what reaches the integrator, and what is published as applied).
     fn apply(&mut self, command: Option<Command>, t: f64) -> Controls {
         let base = match command {
             Some(c) => {
@@ -455,7 +465,7 @@ impl Plant<'_> {
         for (i, v) in u.iter_mut().enumerate() {
             *v = (*v + open_loop[i] - trim[i]).clamp(self.ranges[i][0], self.ranges[i][1]);
         }
-        self.applied.0 = Controls::from_array(u);
+        self.applied.0 = self.delay.pass(Controls::from_array(u));
         self.applied.0
     }
 
@@ -569,6 +579,7 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "real_time_factor": if r.wall_time_s > 0.0 { r.sim_time_s / r.wall_time_s } else { 0.0 },
         "steps": s.steps,
         "interrupted": r.interrupted,
+        "diverged_at_s": r.diverged_at_s,
         "commands_applied": s.commands_applied,
         "late_commands": s.late_commands,
         "missing_commands": s.missing_commands,

@@ -1,5 +1,6 @@
 //! Batch simulation of a scenario in one process (the simulator the plant process and the FMU
-//! drive): trim, inputs and wind, the chosen integrator, a decimated log and a summary.
+//! drive): the faulty aircraft of `[fault]`, trim, inputs (through the input delay) and wind,
+//! the chosen integrator, a decimated log and a summary.
 
 pub mod inputs;
 pub mod scenario;
@@ -11,7 +12,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector};
 
 use crate::atmosphere::isa;
-use crate::data::AircraftData;
+use crate::data::{AircraftData, AircraftFault};
 use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Scratch, StateLayout};
 use crate::integrate::{DormandPrince, MultiRate, MultiRateError, MultiRateOptions, Rk4, Tolerances};
 use crate::modal::vacuum_modes;
@@ -64,7 +65,7 @@ impl From<ScenarioError> for SimError {
 pub struct Prepared {
     /// The scenario.
     pub scenario: Scenario,
-    /// The model flown.
+    /// The model flown (with the scenario's fault).
     pub model: Model,
     /// Its trim.
     pub trim: Trim,
@@ -72,19 +73,64 @@ pub struct Prepared {
     pub inputs: Vec<ControlInput>,
     /// Gust and turbulence.
     pub wind: ScenarioWind,
+    /// The fault the model and the control path carry.
+    pub fault: Fault,
 }
 
-/// Builds the model, trims it and resolves the inputs (files relative to `base_dir`).
+/// The scenario's `[fault]`, resolved: what was applied to the data set, and the control delay.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fault {
+    /// Applied to the data set before the model was built.
+    pub aircraft: AircraftFault,
+    /// Transport delay of the controls, s (a whole number of coupling periods).
+    pub input_delay_s: f64,
+    /// The same delay in coupling periods.
+    pub input_delay_steps: usize,
+}
+
+impl Prepared {
+    /// A delay line for the controls reaching the integrator, holding the trim controls
+    /// until the scenario's input delay has passed.
+    pub fn control_delay(&self) -> ControlDelay {
+        ControlDelay::new(self.fault.input_delay_steps, self.trim.controls)
+    }
+}
+
+/// A pure transport delay of whole coupling periods: a ring buffer sized once, so that
+/// passing the controls through it allocates nothing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlDelay {
+    /// The controls of the last `len` periods; `next` is the oldest.
+    buffer: Vec<Controls>,
+    next: usize,
+}
+
+impl ControlDelay {
+    /// A delay of `steps` periods, initially full of `initial`.
+    pub fn new(steps: usize, initial: Controls) -> Self {
+        Self { buffer: vec![initial; steps], next: 0 }
+    }
+
+    /// Takes this period's controls and returns those of `steps` periods earlier.
+    pub fn pass(&mut self, u: Controls) -> Controls {
+        let Some(slot) = self.buffer.get_mut(self.next) else {
+            return u;
+        };
+        let delayed = std::mem::replace(slot, u);
+        self.next = (self.next + 1) % self.buffer.len();
+        delayed
+    }
+}
+
+/// Builds the model (with the scenario's fault), trims it and resolves the inputs (files
+/// relative to `base_dir`).
 pub fn prepare(scenario: Scenario, source: &str, base_dir: &Path) -> Result<Prepared, SimError> {
-    let path = scenario.model.data.as_ref().map(|p| base_dir.join(p));
-    let data =
-        AircraftData::from_file_or_gtm(path.as_deref()).map_err(|e| SimError::Model(ModelError::Data(e)))?;
-    let model = Model::build_full_or_reduced(
-        data,
-        ModelOptions::with_n(scenario.model.n),
-        scenario.model.reduced_modes,
-    )
-    .map_err(SimError::Model)?;
+    let fault = Fault {
+        aircraft: scenario.fault.aircraft_fault(),
+        input_delay_s: scenario.fault.input_delay_s.unwrap_or(0.0),
+        input_delay_steps: scenario.fault.input_delay_steps(scenario.integrator.coupling_rate_hz),
+    };
+    let model = faulty_model(&scenario, &fault.aircraft, source, base_dir)?;
     let request = TrimRequest {
         mach: scenario.trim.mach,
         altitude_m: scenario.trim.altitude_m,
@@ -93,7 +139,26 @@ pub fn prepare(scenario: Scenario, source: &str, base_dir: &Path) -> Result<Prep
     let trim = trim_level_flight(&model, &request).map_err(SimError::Trim)?;
     let inputs = scenario.control_inputs(source, base_dir).map_err(SimError::Scenario)?;
     let wind = scenario_wind(&scenario, &trim, &model);
-    Ok(Prepared { scenario, model, trim, inputs, wind })
+    Ok(Prepared { scenario, model, trim, inputs, wind, fault })
+}
+
+/// The scenario's data set with `fault` applied, built as the full or the reduced model.
+fn faulty_model(
+    scenario: &Scenario,
+    fault: &AircraftFault,
+    source: &str,
+    base_dir: &Path,
+) -> Result<Model, SimError> {
+    let path = scenario.model.data.as_ref().map(|p| base_dir.join(p));
+    let nominal =
+        AircraftData::from_file_or_gtm(path.as_deref()).map_err(|e| SimError::Model(ModelError::Data(e)))?;
+    let data = fault.apply(&nominal).map_err(|e| ScenarioError {
+        source: source.into(),
+        field: format!("fault.{}", e.field),
+        reason: e.reason,
+    })?;
+    Model::build_full_or_reduced(data, ModelOptions::with_n(scenario.model.n), scenario.model.reduced_modes)
+        .map_err(SimError::Model)
 }
 
 fn scenario_wind(s: &Scenario, trim: &Trim, model: &Model) -> ScenarioWind {
@@ -256,9 +321,10 @@ pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary)
     let mut scratch = Scratch::new(model);
     let start = Instant::now();
     let report_every = (steps / 100).max(1);
+    let mut delay = p.control_delay();
     for k in 0..=steps {
         let t = k as f64 * macro_step;
-        let u = controls_at(&p.trim.controls, &p.inputs, t);
+        let u = delay.pass(controls_at(&p.trim.controls, &p.inputs, t));
         if k % log_every == 0 {
             log.rows.push(log_row(model, driver.state(), &u, &env, t, &modal_projection, &mut scratch)?);
         }

@@ -19,11 +19,14 @@
 //! [controller]  # closed loop: law = "baseline", reduced_modes, reference_wait_s
 //! [[setpoint]]  # closed loop: time_s, ramp_s, theta_rad, phi_rad, airspeed_m_s, altitude_m
 //!               # (absent values carry over from the previous point; the first from trim)
+//! [fault]       # the flown aircraft only: elevator_effectiveness, wing_stiffness_factor,
+//!               # cg_shift_mac, right_wing_outboard_lift_loss, outboard_from, input_delay_s
 //! ```
 //!
 //! `gtm sim` flies the open loop (trim controls plus the inputs) and ignores the closed-loop
 //! sections; `gtm fly` flies the same file closed loop, the inputs then adding to the
-//! controller's commands.
+//! controller's commands. The `[fault]` section changes the plant's aircraft (and the trim it
+//! starts from) but not the controller's nominal model: see [`FaultSection`].
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -31,6 +34,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::inputs::{ControlChannel, ControlInput, Shape};
+use crate::data::AircraftFault;
 use crate::structure::shape::MAX_SHAPE_FUNCTIONS;
 
 /// A scenario as written in the file.
@@ -73,6 +77,92 @@ pub struct Scenario {
     /// The reference profile the controller tracks (closed loop).
     #[serde(default)]
     pub setpoint: Vec<SetpointSection>,
+    /// Faults of the flown aircraft (none when absent).
+    #[serde(default)]
+    pub fault: FaultSection,
+}
+
+/// `[fault]`: failures of the aircraft the plant flies, applied when the scenario is prepared
+/// (`sim::prepare`), never to a data set read on its own, so the controller's model stays
+/// nominal. Every field is optional; absent means healthy.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSection {
+    /// Factor k on the elevator's lift per radian c_lδ on both stabilizers, 0 < k ≤ 1
+    /// (default 1): the trim and every response need about 1/k times the deflection.
+    pub elevator_effectiveness: Option<f64>,
+    /// Factor k on the flexural and torsional rigidities EI, GJ of both wing halves,
+    /// 0 < k ≤ 1: the wing-dominated frequencies fall by at most √k.
+    pub wing_stiffness_factor: Option<f64>,
+    /// Centre-of-gravity shift s along body x at constant total mass, as a fraction of the
+    /// wing's mean aerodynamic chord c̄ = ∫c² dy / ∫c dy, |s| ≤ 0.2, positive aft: the
+    /// fuselage's mass and section inertias per length are redistributed linearly along its
+    /// axis.
+    pub cg_shift_mac: Option<f64>,
+    /// Fraction f of the section lift (c_l0, c_lα, c_lδ; not the drag) lost on the right
+    /// wing beyond `outboard_from`, 0 ≤ f < 1: rolls the aircraft right wing down.
+    pub right_wing_outboard_lift_loss: Option<f64>,
+    /// Where the right wing's outboard part starts, fraction of its length, 0 ≤ x < 1
+    /// (default 0.5).
+    pub outboard_from: Option<f64>,
+    /// Transport delay τ of the controls, s, 0 ≤ τ ≤ 0.5 and a whole number of coupling
+    /// periods: the integrator receives the controls of τ earlier (the trim controls before).
+    pub input_delay_s: Option<f64>,
+}
+
+impl FaultSection {
+    /// The data-set part of the fault, defaults filled in.
+    pub fn aircraft_fault(&self) -> AircraftFault {
+        let none = AircraftFault::NONE;
+        AircraftFault {
+            elevator_effectiveness: self.elevator_effectiveness.unwrap_or(none.elevator_effectiveness),
+            wing_stiffness_factor: self.wing_stiffness_factor.unwrap_or(none.wing_stiffness_factor),
+            cg_shift_mac: self.cg_shift_mac.unwrap_or(none.cg_shift_mac),
+            right_wing_outboard_lift_loss: self
+                .right_wing_outboard_lift_loss
+                .unwrap_or(none.right_wing_outboard_lift_loss),
+            outboard_from: self.outboard_from.unwrap_or(none.outboard_from),
+        }
+    }
+
+    /// The input delay in whole coupling periods of `coupling_rate_hz` (0 when absent).
+    pub fn input_delay_steps(&self, coupling_rate_hz: f64) -> usize {
+        self.input_delay_s.map_or(0, |tau| (tau * coupling_rate_hz).round() as usize)
+    }
+
+    /// Checks every value's range; `coupling_rate_hz` is the scenario's (validated) rate.
+    fn validate(&self, coupling_rate_hz: f64) -> Result<(), (&'static str, String)> {
+        type Rule = (&'static str, Option<f64>, fn(f64) -> bool, &'static str);
+        let rules: [Rule; 6] = [
+            ("fault.elevator_effectiveness", self.elevator_effectiveness, |k| k > 0.0 && k <= 1.0, "(0, 1]"),
+            ("fault.wing_stiffness_factor", self.wing_stiffness_factor, |k| k > 0.0 && k <= 1.0, "(0, 1]"),
+            ("fault.cg_shift_mac", self.cg_shift_mac, |s| s.abs() <= 0.2, "[-0.2, 0.2]"),
+            (
+                "fault.right_wing_outboard_lift_loss",
+                self.right_wing_outboard_lift_loss,
+                |f| (0.0..1.0).contains(&f),
+                "[0, 1)",
+            ),
+            ("fault.outboard_from", self.outboard_from, |x| (0.0..1.0).contains(&x), "[0, 1)"),
+            ("fault.input_delay_s", self.input_delay_s, |t| (0.0..=0.5).contains(&t), "[0, 0.5]"),
+        ];
+        for (name, value, ok, range) in rules {
+            if let Some(v) = value.filter(|v| !(v.is_finite() && ok(*v))) {
+                return Err((name, format!("{v}: must be in {range}")));
+            }
+        }
+        if let Some(tau) = self.input_delay_s {
+            let period = 1.0 / coupling_rate_hz;
+            let whole = (tau / period).round() * period;
+            if (tau - whole).abs() > 1e-9 {
+                return Err((
+                    "fault.input_delay_s",
+                    format!("{tau}: must be a whole number of coupling periods ({period} s)"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// `[[setpoint]]`: from `time_s`, move linearly over `ramp_s` to the given values; absent
@@ -377,6 +467,11 @@ impl Scenario {
             }
         }
         self.validate_wind(source)?;
+        self.fault.validate(i.coupling_rate_hz).map_err(|(field, reason)| ScenarioError {
+            source: source.into(),
+            field: field.into(),
+            reason,
+        })?;
         self.validate_closed_loop(source)
     }
 

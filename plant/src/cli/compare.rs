@@ -1,0 +1,284 @@
+//! `gtm compare`: every scenario of a directory flown closed loop (lockstep, through the real
+//! processes, as `gtm fly --lockstep`) with each control law, then a table and plots of the
+//! figures of merit, and the time-delay margins of MRAC and OCM as Γ and ν vary.
+//!
+//! Outputs in `--out`: `<scenario>/<law>/` (each flight's logs and summaries),
+//! `<scenario>/compare.svg` (the laws against each other), `margins.json`, `compare.json`
+//! and `compare.md` (the tables). A flight that diverges is reported with the time it
+//! diverged at and its figures up to there; the comparison goes on.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command as Process;
+
+use schemas::config::Law;
+
+use super::fly::{read_json, read_log, run_fly, sibling, FlyArgs};
+use super::CliError;
+use crate::plot::{curve_panels, Curve, CurvePanel};
+
+/// What `gtm compare` is asked.
+#[derive(Clone, Debug)]
+pub struct CompareArgs {
+    /// Directory of scenario files (`*.toml`).
+    pub scenarios: PathBuf,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Laws to fly, in table order.
+    pub laws: Vec<Law>,
+    /// Write the plots.
+    pub plots: bool,
+    /// Estimate the time-delay margins.
+    pub margins: bool,
+    /// iceoryx2 domain prefix of the flights (flight k, law j flies in `<prefix>_<k>_<j>`);
+    /// `gtm_cmp_<pid>` when absent.
+    pub prefix: Option<String>,
+}
+
+/// One flight of the comparison.
+#[derive(Clone, Debug)]
+struct Run {
+    scenario: String,
+    law: Law,
+    /// `None`: finished; otherwise why not.
+    failure: Option<String>,
+    diverged_at_s: Option<f64>,
+    failsafe_episodes: f64,
+    metrics: serde_json::Value,
+}
+
+fn fail(what: &Path, reason: impl std::fmt::Display) -> CliError {
+    CliError::Output { path: what.display().to_string(), reason: reason.to_string() }
+}
+
+/// The scenario files of `dir`, sorted by name.
+fn scenario_files(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| fail(dir, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(fail(dir, "no scenario files (*.toml)"));
+    }
+    Ok(files)
+}
+
+/// Flies every scenario with every law and writes the comparison; returns the printed table.
+pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
+    if args.laws.is_empty() {
+        return Err(CliError::Argument { name: "--laws", reason: "at least one law".into() });
+    }
+    let files = scenario_files(&args.scenarios)?;
+    std::fs::create_dir_all(&args.out).map_err(|e| fail(&args.out, e))?;
+    let base = args.prefix.clone().unwrap_or_else(|| format!("gtm_cmp_{}", std::process::id()));
+    let mut runs = Vec::new();
+    for (k, file) in files.iter().enumerate() {
+        let name = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        for (j, &law) in args.laws.iter().enumerate() {
+            let out = args.out.join(&name).join(law.name());
+            let fly = FlyArgs {
+                scenario: Some(file.clone()),
+                out: out.clone(),
+                lockstep: true,
+                prefix: Some(format!("{base}_{k}_{j}")),
+                plots: false,
+                rt_priority: None,
+                law: Some(law),
+            };
+            let failure = run_fly(&fly).err().map(|e| e.to_string());
+            runs.push(collect(&name, law, &out, failure));
+        }
+        if args.plots {
+            plot_scenario(&args.out.join(&name), &args.laws)?;
+        }
+    }
+    let margins = if args.margins { Some(margins(&args.out)?) } else { None };
+    let table = table(&runs, margins.as_ref());
+    let json = serde_json::json!({
+        "scenarios": args.scenarios.display().to_string(),
+        "runs": runs.iter().map(|r| serde_json::json!({
+            "scenario": r.scenario,
+            "law": r.law.name(),
+            "finished": r.failure.is_none(),
+            "failure": r.failure,
+            "diverged_at_s": r.diverged_at_s,
+            "failsafe_episodes": r.failsafe_episodes,
+            "metrics": r.metrics,
+        })).collect::<Vec<_>>(),
+        "margins": margins,
+    });
+    let path = args.out.join("compare.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default() + "\n")
+        .map_err(|e| fail(&path, e))?;
+    let path = args.out.join("compare.md");
+    std::fs::write(&path, &table).map_err(|e| fail(&path, e))?;
+    Ok(table + &format!("wrote compare.md, compare.json and the flights in {}\n", args.out.display()))
+}
+
+/// What one flight left in `out` (a failed flight leaves what it wrote before it stopped).
+fn collect(scenario: &str, law: Law, out: &Path, failure: Option<String>) -> Run {
+    let plant = read_json(&out.join("plant_summary.json")).unwrap_or_default();
+    let controller = read_json(&out.join("controller_summary.json")).unwrap_or_default();
+    Run {
+        scenario: scenario.to_string(),
+        law,
+        failure,
+        diverged_at_s: plant["diverged_at_s"].as_f64(),
+        failsafe_episodes: plant["failsafe_episodes"].as_f64().unwrap_or(f64::NAN),
+        metrics: controller["metrics"].clone(),
+    }
+}
+
+/// Runs `gtm-controller --margins` and reads its table.
+fn margins(out: &Path) -> Result<serde_json::Value, CliError> {
+    let exe = sibling("gtm-controller")?;
+    let path = out.join("margins.json");
+    let status = Process::new(&exe).arg("--margins").arg(&path).arg("--quiet").status();
+    match status {
+        Ok(s) if s.success() => read_json(&path),
+        Ok(s) => Err(fail(&exe, format!("--margins exited with {s}"))),
+        Err(e) => Err(fail(&exe, e)),
+    }
+}
+
+fn number(v: &serde_json::Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or(f64::NAN)
+}
+
+/// The markdown tables: figures of merit per scenario and law, then the margins.
+fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
+    let mut t = String::new();
+    let _ = writeln!(t, "# Baseline against MRAC and OCM\n");
+    let _ = writeln!(
+        t,
+        "Errors against the reference model (the baseline closed loop on the reduced design model); \
+         ∫u̇² of the elevator; wing-root bending moment peak (absolute) and RMS (change from the \
+         first sample); RMS of the elastic modal amplitudes' change and of their rates; ‖Θ‖ at \
+         the end.\n"
+    );
+    let _ = writeln!(
+        t,
+        "| scenario | law | outcome | pitch ISE [rad² s] | vs baseline | peak θ error [°] | bank ISE [rad² s] \
+         | ∫δė² [rad²/s] | WRBM peak [MN m] | WRBM RMS [MN m] | modal RMS | modal-rate RMS [1/s] | ‖Θ‖ | failsafe |"
+    );
+    let _ = writeln!(t, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in runs {
+        let m = &r.metrics;
+        let baseline = runs
+            .iter()
+            .find(|b| b.scenario == r.scenario && b.law == Law::Baseline)
+            .map_or(f64::NAN, |b| number(&b.metrics, "pitch_ise"));
+        let outcome = match (&r.failure, r.diverged_at_s) {
+            (None, _) => "finished".to_string(),
+            (Some(_), Some(t)) => format!("diverged at {t:.2} s"),
+            (Some(e), None) => format!("failed: {e}"),
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {outcome} | {:.3e} | {:.2} | {:.3} | {:.3e} | {:.3e} | {:.3} | {:.3} | {:.4} | {:.4} | {:.3} | {} |",
+            r.scenario,
+            r.law.name(),
+            number(m, "pitch_ise"),
+            number(m, "pitch_ise") / baseline,
+            number(m, "pitch_peak_error").to_degrees(),
+            number(m, "bank_ise"),
+            m["control_rate_integral"][2].as_f64().unwrap_or(f64::NAN),
+            number(m, "wing_root_moment_peak_nm") / 1e6,
+            number(m, "wing_root_moment_rms_nm") / 1e6,
+            number(m, "modal_amplitude_rms"),
+            number(m, "modal_rate_rms"),
+            number(m, "parameter_norm_final"),
+            r.failsafe_episodes
+        );
+    }
+    if let Some(margins) = margins {
+        let _ = writeln!(
+            t,
+            "\n## Time-delay margin estimates\n\nOn the linear reduced design model with the elevator \
+             effectiveness halved: the largest input delay for which a ±2° pitch doublet stays bounded \
+             and its oscillations do not grow (bisection on whole periods; `controller::margins`).\n"
+        );
+        let _ = writeln!(
+            t,
+            "| law | Γ | ν | time-delay margin [ms] | pitch ISE against the model, undelayed [rad² s] |"
+        );
+        let _ = writeln!(t, "|---|---:|---:|---:|---:|");
+        for c in margins["cells"].as_array().into_iter().flatten() {
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {:.0} | {:.3e} |",
+                c["law"].as_str().unwrap_or("?"),
+                number(c, "gamma"),
+                number(c, "nu"),
+                number(c, "time_delay_margin_s") * 1e3,
+                number(&c["undelayed"], "pitch_model_ise")
+            );
+        }
+    }
+    t
+}
+
+/// `compare.svg` of one scenario: pitch, bank, elevator, aileron, first elastic mode and
+/// right-wing root moment of every law, with the baseline run's reference model.
+fn plot_scenario(dir: &Path, laws: &[Law]) -> Result<(), CliError> {
+    let logs: Vec<(Law, Option<crate::sim::Log>, Option<crate::sim::Log>)> = laws
+        .iter()
+        .map(|&law| {
+            let d = dir.join(law.name());
+            (law, read_log(&d.join("controller.csv")).ok(), read_log(&d.join("log.csv")).ok())
+        })
+        .collect();
+    let curve = |log: &crate::sim::Log, column: &str, name: String| {
+        let t = log.column("time_s")?;
+        Some(Curve { name, points: t.into_iter().zip(log.column(column)?).collect() })
+    };
+    // (title, column, from the controller's log (else the plant's), reference-model column)
+    let spec: [(&str, &str, bool, Option<&str>); 6] = [
+        ("pitch attitude [rad]", "theta_rad", true, Some("theta_model_rad")),
+        ("bank angle [rad]", "phi_rad", true, Some("phi_model_rad")),
+        ("elevator [rad]", "elevator_rad", true, None),
+        ("aileron [rad]", "aileron_rad", true, None),
+        ("first elastic mode amplitude", "mode7_amplitude", false, None),
+        ("right wing root bending moment [N m]", "root_bending_moment_right_wing_Nm", false, None),
+    ];
+    let mut panels = Vec::new();
+    for (title, column, from_controller, model) in spec {
+        let mut curves: Vec<Curve> = logs
+            .iter()
+            .filter_map(|(law, c, p)| {
+                curve((if from_controller { c } else { p }).as_ref()?, column, law.name().into())
+            })
+            .collect();
+        // The reference model of the first law's flight.
+        if let (Some(model), Some(c)) = (model, logs.first().and_then(|(_, c, _)| c.as_ref())) {
+            curves.extend(curve(c, model, "reference model".into()));
+        }
+        let range = finished_range(dir, &logs, column, from_controller);
+        panels.push(CurvePanel { title: title.to_string(), curves, range });
+    }
+    curve_panels(&panels, 3, &dir.join("compare.svg"))
+}
+
+/// The value range of `column` over the runs that finished (so that a diverged run does not
+/// flatten the others); `None` when none did.
+fn finished_range(
+    dir: &Path,
+    logs: &[(Law, Option<crate::sim::Log>, Option<crate::sim::Log>)],
+    column: &str,
+    from_controller: bool,
+) -> Option<(f64, f64)> {
+    let mut range: Option<(f64, f64)> = None;
+    for (law, c, p) in logs {
+        let summary = read_json(&dir.join(law.name()).join("plant_summary.json")).ok()?;
+        if summary["diverged_at_s"].as_f64().is_some() {
+            continue;
+        }
+        let log = if from_controller { c } else { p };
+        for v in log.as_ref().and_then(|l| l.column(column)).into_iter().flatten() {
+            range = Some(range.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
+        }
+    }
+    range
+}
