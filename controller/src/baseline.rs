@@ -528,6 +528,22 @@ impl Measurement {
         SVector::from([p[2], e[0], e[1], a[0], a[1], v[0], v[1], v[2], w[0], w[1], w[2], ad[0], ad[1]])
     }
 
+    /// The measurement that has design state `x` (the inverse of [`Self::design_state`]; X, Y
+    /// and ψ zero, airspeed |v|) at `time_s`: the design model flown as a plant.
+    pub fn from_design_state(x: &SVector<f64, DESIGN_STATES>, time_s: f64) -> Self {
+        use index::*;
+        Self {
+            time_s,
+            position_ned_m: [0.0, 0.0, x[Z]],
+            euler_rad: [x[PHI], x[THETA], 0.0],
+            body_velocity_m_s: [x[U], x[V], x[W]],
+            body_rates_rad_s: [x[P], x[Q], x[R]],
+            modal_amplitudes: [x[ETA], x[ETA + 1]],
+            modal_rates: [x[ETA_DOT], x[ETA_DOT + 1]],
+            airspeed_m_s: None,
+        }
+    }
+
     /// The measurement of a plant state x (laid out by `layout`) at time `time_s`, with the
     /// modal amplitudes from `projection`; the airspeed is left to |v| (still air).
     /// Allocation-free.

@@ -77,20 +77,6 @@ impl LinearPlant {
     }
 }
 
-/// The measurement of design state `x` (absolute) at `t`.
-fn measurement(x: &SVector<f64, DESIGN_STATES>, t: f64) -> Measurement {
-    Measurement {
-        time_s: t,
-        position_ned_m: [0.0, 0.0, x[index::Z]],
-        euler_rad: [x[index::PHI], x[index::THETA], 0.0],
-        body_velocity_m_s: [x[index::U], x[index::V], x[index::W]],
-        body_rates_rad_s: [x[index::P], x[index::Q], x[index::R]],
-        modal_amplitudes: [x[index::ETA], x[index::ETA + 1]],
-        modal_rates: [x[index::ETA_DOT], x[index::ETA_DOT + 1]],
-        airspeed_m_s: None,
-    }
-}
-
 /// Flies `trial` with `law` (and `config` for the adaptive laws) on the design model of
 /// `design`.
 pub fn fly_linear(
@@ -107,7 +93,9 @@ pub fn fly_linear(
     let lambda = SVector::<f64, INPUTS>::from(trial.effectiveness);
     let u0 = design.u_trim_vector();
     let mut line: VecDeque<SVector<f64, INPUTS>> = std::iter::repeat_n(u0, trial.delay_steps).collect();
-    flight.reset_from_with(&measurement(&x, 0.0), &trim, &design.u_trim).map_err(command_error)?;
+    flight
+        .reset_from_with(&Measurement::from_design_state(&x, 0.0), &trim, &design.u_trim)
+        .map_err(command_error)?;
     let steps = (trial.duration_s / dt).round() as usize;
     let (mut pitch_ise, mut pitch_model_ise, mut bank_model_ise) = (0.0, 0.0, 0.0);
     let (mut middle, mut last) = (0.0, 0.0);
@@ -119,7 +107,7 @@ pub fn fly_linear(
             phi_rad: if (8.0..12.0).contains(&t) { trial.bank_rad } else { 0.0 },
             ..trim
         };
-        let m = measurement(&x, t);
+        let m = Measurement::from_design_state(&x, t);
         let Ok(u) = flight.command(&m, &sp) else {
             unstable = true;
             break;

@@ -1,8 +1,8 @@
 //! Checks of the reference model and the adaptive laws, in-process on the linear design
 //! model (the cross-process flights of the full flexible aircraft are in tests/adaptive.rs).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
+
 use std::sync::OnceLock;
 
 use controller::adaptive::{AdaptiveDesign, FlightLaw};
@@ -12,26 +12,6 @@ use controller::{BaselineDesign, BaselineWeights};
 use nalgebra::{Complex, DMatrix};
 use plant::linear::eigenvalues;
 use schemas::config::{AdaptiveConfig, Law};
-
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn design() -> &'static BaselineDesign {
     static DESIGN: OnceLock<BaselineDesign> = OnceLock::new();
@@ -121,7 +101,7 @@ fn the_projection_holds_every_column_within_its_bound() {
     let mut law = FlightLaw::new(design().clone(), Law::Mrac, &config).unwrap();
     let d = design();
     let trim = d.trim_setpoint();
-    let mut m = measurement(&d.x_trim);
+    let mut m = Measurement::from_design_state(&d.x_trim, 0.0);
     law.reset_from_with(&m, &trim, &d.u_trim).unwrap();
     for k in 0..3000 {
         // A fixed error the law cannot remove: θ held 2° below the setpoint.
@@ -135,26 +115,13 @@ fn the_projection_holds_every_column_within_its_bound() {
     assert!(law.parameter_norm() > 0.09, "Θ did not adapt: {}", law.parameter_norm());
 }
 
-fn measurement(x: &nalgebra::SVector<f64, 13>) -> Measurement {
-    Measurement {
-        time_s: 0.0,
-        position_ned_m: [0.0, 0.0, x[index::Z]],
-        euler_rad: [x[index::PHI], x[index::THETA], 0.0],
-        body_velocity_m_s: [x[index::U], x[index::V], x[index::W]],
-        body_rates_rad_s: [x[index::P], x[index::Q], x[index::R]],
-        modal_amplitudes: [x[index::ETA], x[index::ETA + 1]],
-        modal_rates: [x[index::ETA_DOT], x[index::ETA_DOT + 1]],
-        airspeed_m_s: None,
-    }
-}
-
 #[test]
 fn every_law_starts_bumpless_and_commands_without_allocating() {
     let d = design();
     let mut x = d.x_trim;
     x[index::THETA] += 0.01;
     x[index::Q] += 0.002;
-    let m = measurement(&x);
+    let m = Measurement::from_design_state(&x, 0.0);
     let last = plant::dynamics::Controls::from_array([20_000.0, 0.001, 0.03, -0.002]);
     for law in Law::ALL {
         let mut flight = FlightLaw::new(d.clone(), law, &AdaptiveConfig::default()).unwrap();
@@ -166,13 +133,13 @@ fn every_law_starts_bumpless_and_commands_without_allocating() {
                 "{law:?}: first command {first:?} against {last:?}"
             );
         }
-        let before = ALLOCATIONS.with(|c| c.get());
+        let before = common::allocations();
         for k in 0..100 {
             let mut m = m;
             m.time_s = k as f64 * d.dt_s;
             flight.command(&m, &sp).unwrap();
         }
-        assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0, "{law:?} allocated in command()");
+        assert_eq!(common::allocations() - before, 0, "{law:?} allocated in command()");
     }
 }
 

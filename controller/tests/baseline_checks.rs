@@ -3,8 +3,8 @@
 //! full nonlinear model (n = 5) with the production multi-rate integrator at 1 kHz, the
 //! bumpless start, refused inputs, and an allocation-free command.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
+
 use std::sync::OnceLock;
 use std::time::Instant;
 
@@ -19,31 +19,6 @@ use plant::integrate::{MultiRate, MultiRateOptions};
 use plant::linear::{eigenvalues, linearize};
 use plant::trim::{trim_level_flight, Trim, TrimRequest};
 use plant::{sample, Model, ModelOptions};
-
-/// Counts this thread's heap allocations (the command must not allocate).
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
 
 const DT: f64 = 1e-3;
 
@@ -415,7 +390,7 @@ fn command_does_not_allocate() {
     // every sample (the most expensive path).
     let turn = Setpoint { phi_rad: 30f64.to_radians(), ..start };
     let calls = 5000;
-    let before = allocations();
+    let before = common::allocations();
     let started = Instant::now();
     for k in 0..calls {
         m.time_s = k as f64 * DT;
@@ -424,17 +399,17 @@ fn command_does_not_allocate() {
         std::hint::black_box(u);
     }
     let per_call = started.elapsed().as_secs_f64() / calls as f64;
-    let allocated = allocations() - before;
+    let allocated = common::allocations() - before;
     // Cached reference (setpoint held, bank settled: the plain law).
     let held = start;
     law.command(&m, &held).unwrap();
-    let before_held = allocations();
+    let before_held = common::allocations();
     let started = Instant::now();
     for _ in 0..calls {
         std::hint::black_box(law.command(&m, &held).unwrap());
     }
     let per_call_held = started.elapsed().as_secs_f64() / calls as f64;
-    let allocated_held = allocations() - before_held;
+    let allocated_held = common::allocations() - before_held;
     println!(
         "command: {:.2} us per call while the bank is shaped, {:.3} us with the reference cached",
         per_call * 1e6,

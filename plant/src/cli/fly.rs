@@ -206,6 +206,24 @@ fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String,
         f(&plant, &["wall_time_s"]),
         f(&plant, &["real_time_factor"])
     );
+    let metric = |k: &str| controller["metrics"][k].as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(
+        t,
+        "law            {}: against its reference model, pitch ISE {:.3e} rad² s (peak {:.3}°), bank ISE {:.3e} rad² s; ‖Θ‖ {:.3}",
+        controller["law"].as_str().unwrap_or("?"),
+        metric("pitch_ise"),
+        metric("pitch_peak_error").to_degrees(),
+        metric("bank_ise"),
+        metric("parameter_norm_final")
+    );
+    let _ = writeln!(
+        t,
+        "structure      wing-root moment peak {:.3} MN m, RMS change {:.3} MN m; modal amplitude RMS {:.4}, modal rate RMS {:.4} 1/s",
+        metric("wing_root_moment_peak_nm") / 1e6,
+        metric("wing_root_moment_rms_nm") / 1e6,
+        metric("modal_amplitude_rms"),
+        metric("modal_rate_rms")
+    );
     let _ = writeln!(t, "tracking       RMS (peak) error against the reference");
     let _ = writeln!(t, "  pitch        {:.3}° ({:.3}°)", rms(0).to_degrees(), peak(0).to_degrees());
     let _ = writeln!(t, "  bank         {:.3}° ({:.3}°)", rms(1).to_degrees(), peak(1).to_degrees());

@@ -16,7 +16,8 @@
 //! [turbulence]  # intensity_m_s, length_scale_m, seed, components
 //! [plant]       # closed loop (gtm fly): failsafe_timeout_s, lockstep_timeout_s,
 //!               # failsafe_hold = "trim" | "last", status_rate_hz, [plant.limits]
-//! [controller]  # closed loop: law = "baseline", reduced_modes, reference_wait_s
+//! [controller]  # closed loop: law = "baseline" | "mrac" | "ocm", reduced_modes, reference_wait_s
+//! [controller.adaptive]  # mrac, ocm: gamma, nu, theta_max, filter_hz (schemas::config::AdaptiveConfig)
 //! [[setpoint]]  # closed loop: time_s, ramp_s, theta_rad, phi_rad, airspeed_m_s, altitude_m
 //!               # (absent values carry over from the previous point; the first from trim)
 //! [fault]       # the flown aircraft only: elevator_effectiveness, wing_stiffness_factor,
