@@ -7,7 +7,11 @@
 //! state's sequence number. The first command is bumpless: the integrators start so that it
 //! equals the command the plant last applied. It claims authority with an epoch one above the
 //! holder's, stops when another controller takes authority over, and exits when the plant
-//! announces the end of the flight.
+//! announces the end of the flight. When the plant stops publishing it waits up to
+//! `--connect-timeout` for another: a new plant's states are newer by send time although their
+//! sequence starts again, and the controller claims the new plant and starts bumpless again.
+//! After a FAILSAFE hold it restarts bumpless from what the plant applied (Θ = 0 for the
+//! adaptive laws).
 //!
 //! Exit codes: 0 finished (the flight ended, authority was handed over, or SIGINT/SIGTERM),
 //! 1 an error, 2 bad arguments.
@@ -152,6 +156,8 @@ pub struct ControllerReport {
     pub ending: Option<Ending>,
     /// The law flown.
     pub law: Option<Law>,
+    /// New plants taken over after the one flown stopped publishing (killed, restarted).
+    pub plant_restarts: u64,
     /// Figures of merit against the reference model, loads and elastic response.
     pub metrics: Metrics,
     /// The log: the columns of [`LOG_COLUMNS`].
@@ -325,7 +331,7 @@ fn answer(
             Err(ControllerError::NoPlant(args.connect_timeout))
         };
     };
-    let epoch = first.authority_epoch + 1;
+    let mut epoch = first.authority_epoch + 1;
     let mut status =
         ControllerStatus { controller_id: id, epoch, law: law.law().code(), ..ControllerStatus::default() };
     let mut hold = start_bumpless(law, &first, profile.as_ref())
@@ -380,11 +386,27 @@ fn answer(
             report.ending = Some(Ending::Finished);
             break;
         }
-        let Some(next) = next_state(&ports, silence, state.header.sequence, &mut report)? else {
+        let Some(next) = next_state(&ports, silence, state.header.sent_ns, &mut report)? else {
             report.ending =
                 Some(if services::termination_requested() { Ending::Signal } else { Ending::PlantSilent });
             break;
         };
+        if next.header.sequence <= state.header.sequence {
+            // A new plant in the domain (the old one was killed): claim authority afresh and
+            // start bumpless from what it applies.
+            report.plant_restarts += 1;
+            epoch = next.authority_epoch + 1;
+            status.epoch = epoch;
+            if !args.quiet {
+                eprintln!(
+                    "gtm-controller {id}: a new plant started (state {} at t = {:.3} s); claiming it with epoch {epoch}",
+                    next.header.sequence, next.header.sim_time_s
+                );
+            }
+            hold = start_bumpless(law, &next, profile.as_ref()).unwrap_or(hold);
+            state = next;
+            continue;
+        }
         if (next.authority_epoch, next.authority_controller) > (epoch, id) {
             report.ending = Some(Ending::LostAuthority);
             status.state = controller_state::LOST_AUTHORITY;
@@ -445,11 +467,14 @@ fn take_profile(
     Ok(newest)
 }
 
-/// The newest valid state newer than `after`, waiting on the state event up to `silence`.
+/// The newest valid state sent after `after_ns` (the send time of the state last answered),
+/// waiting on the state event up to `silence`. Send times order the samples of one plant as
+/// their sequence numbers do, and also those of a plant restarted in the domain, whose
+/// sequence starts again at 1.
 fn next_state(
     ports: &Ports,
     silence: Duration,
-    after: u64,
+    after_ns: u64,
     report: &mut ControllerReport,
 ) -> Result<Option<PlantState>, ControllerError> {
     let give_up = Instant::now() + silence;
@@ -460,8 +485,8 @@ fn next_state(
             report.states_received += 1;
             if s.check().is_err() {
                 report.bad_states += 1;
-            } else if s.header.sequence > after
-                && newest.is_none_or(|n| s.header.sequence > n.header.sequence)
+            } else if s.header.sent_ns > after_ns
+                && newest.is_none_or(|n| s.header.sent_ns > n.header.sent_ns)
             {
                 newest = Some(s);
             }
@@ -638,6 +663,7 @@ pub fn summary_json(r: &ControllerReport) -> serde_json::Value {
         "bad_profiles": r.bad_profiles,
         "profiles": r.profiles,
         "law_errors": r.law_errors,
+        "plant_restarts": r.plant_restarts,
         "tracking": {
             "quantities": ["theta_rad", "phi_rad", "airspeed_m_s", "altitude_m", "phi_vs_shaped_command_rad"],
             "integral_squared_error": r.integral_squared_error,

@@ -14,6 +14,7 @@ use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use plant::cli::modes::{run_modes, ModesArgs};
 use plant::cli::report::run_report;
 use plant::cli::sim::run_sim;
+use plant::cli::swap::{run_swap, SwapArgs};
 use plant::cli::trim::run_trim;
 use schemas::config::Law;
 
@@ -163,6 +164,25 @@ enum Command {
         #[arg(long)]
         prefix: Option<String>,
     },
+    /// Hand a running plant over to a new controller: start gtm-controller with LAW in the
+    /// plant's domain, wait for it to take authority (bumpless), then stay with it.
+    Swap {
+        /// The running plant's iceoryx2 domain (gtm fly prints it).
+        #[arg(long)]
+        prefix: String,
+        /// The new controller's law: baseline, mrac or ocm.
+        #[arg(long, value_parser = Law::parse)]
+        law: Law,
+        /// The scenario the plant flies; the built-in flight when absent.
+        #[arg(long, value_name = "FILE.toml")]
+        scenario: Option<PathBuf>,
+        /// The new controller's output directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// How long to wait for the plant and the handover, s.
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
+    },
     /// Markdown report with plots: this model's trim, eigenvalues and modes beside the paper's.
     Report {
         #[command(flatten)]
@@ -196,6 +216,9 @@ fn main() -> ExitCode {
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
+        Command::Swap { prefix, law, scenario, out, timeout } => {
+            run_swap(&SwapArgs { prefix, law, scenario, out, timeout_s: timeout })
+        }
         Command::Compare { scenarios, out, laws, no_plots, no_margins, prefix } => {
             run_compare(&CompareArgs { scenarios, out, laws, plots: !no_plots, margins: !no_margins, prefix })
         }

@@ -257,6 +257,13 @@ fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String,
         f(&plant, &["deadline_miss_ratio"]),
         f(&plant, &["failsafe_episodes"])
     );
+    let _ = writeln!(
+        t,
+        "authority      {} change(s) of controller (swaps); holder at the end: controller {} (epoch {})",
+        f(&plant, &["authority_changes"]),
+        plant["authority"]["controller"],
+        plant["authority"]["epoch"]
+    );
     let _ = writeln!(t, "rejected       {}", plant["rejected"]);
     let combined =
         serde_json::json!({"mode": mode, "prefix": prefix, "plant": plant, "controller": controller});

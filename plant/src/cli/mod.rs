@@ -10,6 +10,7 @@ pub mod npy;
 pub mod plant_process;
 pub mod report;
 pub mod sim;
+pub mod swap;
 pub mod trim;
 
 use std::fmt;

@@ -2,9 +2,10 @@
 //! authority and swap"). Every command is judged before use; a refused one is counted by kind
 //! and dropped.
 //!
-//! Authority goes to the largest (epoch, controller id) seen: a controller claims it with a
-//! higher epoch, and two simultaneous claims with the same epoch resolve to the larger id,
-//! whatever order they arrive in. A command from anyone else is refused.
+//! Authority goes to the largest (epoch, controller id) seen: a controller claims it with the
+//! holder's epoch + 1, and two simultaneous claims with the same epoch resolve to the larger
+//! id, whatever order they arrive in. A claim that skips epochs (a stray or corrupted command
+//! with a huge epoch) is refused, as is a command from anyone but the holder.
 
 use schemas::wire::{reject, Command, PlantStatus};
 
@@ -93,8 +94,10 @@ impl CommandGate {
     fn check_authority(&mut self, epoch: u32, id: u32) -> Result<(), usize> {
         let claim = (epoch, id);
         match self.authority {
-            Some(holder) if claim < holder => Err(reject::NOT_AUTHORITY),
             Some(holder) if claim == holder => Ok(()),
+            Some(holder) if claim < holder || epoch > holder.0.saturating_add(1) => {
+                Err(reject::NOT_AUTHORITY)
+            }
             _ => {
                 if self.authority.is_some() {
                     self.authority_changes += 1;
@@ -178,5 +181,17 @@ mod tests {
             assert!(g.judge(&cmd(1, 1, 2, 1), 1, 0).is_none(), "the old holder commanded");
             assert!(g.judge(&cmd(3, 2, 2, 1), 1, 0).is_some());
         }
+    }
+
+    #[test]
+    fn a_claim_that_skips_epochs_is_refused() {
+        let mut g = CommandGate::new(RANGES);
+        assert!(g.judge(&cmd(5, 7, 1, 1), 1, 0).is_some(), "the first holder may start at any epoch");
+        assert!(g.judge(&cmd(9, 9, 1, 1), 1, 0).is_none(), "epoch 9 over holder epoch 7");
+        assert!(g.judge(&cmd(9, u32::MAX, 2, 1), 1, 0).is_none());
+        assert_eq!(g.rejected[reject::NOT_AUTHORITY], 2);
+        assert_eq!(g.authority(), Some((7, 5)));
+        assert!(g.judge(&cmd(9, 8, 3, 1), 1, 0).is_some(), "holder epoch + 1 takes over");
+        assert_eq!((g.authority(), g.authority_changes), (Some((8, 9)), 1));
     }
 }

@@ -588,6 +588,7 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "deadline_miss_ratio": s.deadline_miss_ratio(),
         "failsafe_episodes": s.failsafe_episodes,
         "authority_changes": r.gate.authority_changes,
+        "authority": r.gate.authority().map(|(epoch, id)| serde_json::json!({"epoch": epoch, "controller": id})),
         "rejected": rejected,
         "round_trip_us": us(s.round_trip.quantiles()),
         "plant_to_controller_us": us(s.plant_to_controller.quantiles()),
