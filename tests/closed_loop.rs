@@ -38,6 +38,11 @@ struct Flight {
 /// Runs the controller and the plant in `mode` on `text`; both must exit 0.
 fn fly(test: &str, text: &str, mode: &str) -> Flight {
     let _one_at_a_time = exclusive();
+    fly_holding_the_lock(test, text, mode)
+}
+
+/// [`fly`] for a caller that holds [`exclusive`] already.
+fn fly_holding_the_lock(test: &str, text: &str, mode: &str) -> Flight {
     let dir = scratch_dir(test);
     let path = scenario(&dir, "scenario.toml", text);
     let p = prefix(test);
@@ -85,23 +90,29 @@ fn lockstep_ten_thousand_steps_lose_and_duplicate_nothing_and_round_trip_under_a
 }
 
 /// Real time at 1 kHz for 10 s. The bound on the deadline-miss ratio is 1 %, or, when the
-/// host itself is noisier, four times what a bare sleep loop misses on it just before, plus
-/// 1 %: after a stall of the host the plant catches up step by step (each late) where the bare
-/// loop catches up at once, and the controller, a second process, stalls as well. Both figures
-/// are printed.
+/// host itself is noisier, four times what a bare sleep loop misses on it during the same
+/// flight (a thread of this test, beside the plant), plus 1 %: after a stall of the host the
+/// plant catches up step by step (each late) where the bare loop catches up at once, and the
+/// controller, a second process, stalls as well. A loop measured before the flight instead
+/// missed 1.4 % in a quiet moment while the host stalled the flight 12 % of its periods.
+/// Both figures are printed.
 #[test]
 fn real_time_at_one_kilohertz_misses_under_one_percent_of_deadlines() {
-    let machine = {
-        let _one_at_a_time = exclusive();
-        machine_miss_ratio(3000)
-    };
-    let f = fly("realtime", &doublet_scenario(10.0), "realtime");
+    let _one_at_a_time = exclusive();
+    let beside = std::thread::spawn(|| {
+        // The flight starts after the controller's design (well under a second); the loop
+        // covers its 10 s.
+        std::thread::sleep(Duration::from_millis(500));
+        machine_miss_ratio(10_000)
+    });
+    let f = fly_holding_the_lock("realtime", &doublet_scenario(10.0), "realtime");
+    let machine = beside.join().expect("the sleep loop");
     assert_eq!(number(&f.plant, &["steps"]), 10_000.0);
     let ratio = number(&f.plant, &["deadline_miss_ratio"]);
     let p99 = number(&f.plant, &["round_trip_us", "p99"]);
     let bound = 0.01f64.max(4.0 * machine + 0.01);
     println!(
-        "deadline-miss ratio {ratio:.4} (bound {bound:.4}; a bare 1 kHz sleep loop misses {machine:.4} here), \
+        "deadline-miss ratio {ratio:.4} (bound {bound:.4}; a bare 1 kHz sleep loop beside it missed {machine:.4}), \
          round trip p99 {p99} µs, RTF {}",
         number(&f.plant, &["real_time_factor"])
     );

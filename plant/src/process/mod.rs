@@ -351,12 +351,16 @@ impl Plant<'_> {
         })
     }
 
-    /// Records how late state k was published; true for an overrun (more than half a period).
+    /// Records how late state k was published; true for an overrun: published after the next
+    /// deadline, so the step's work (waiting for the command until its deadline, then
+    /// integrating) did not fit in its period. A state published within its period is in time
+    /// for the controller to answer before the next deadline; an answer that misses it is
+    /// counted as late.
     fn record_lateness(&mut self, t0: Instant, k: u64, period: f64, published: Instant) -> bool {
         let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
         let late = published.saturating_duration_since(deadline);
         self.stats.step_lateness.record(late.as_nanos() as u64);
-        let overrun = late.as_secs_f64() > 0.5 * period;
+        let overrun = late.as_secs_f64() > period;
         self.stats.overruns += u64::from(overrun);
         overrun
     }

@@ -56,7 +56,8 @@ pub struct Stats {
     pub late_commands: u64,
     /// No answer at all (lockstep timeout; real time: nothing valid within the failsafe timeout).
     pub missing_commands: u64,
-    /// Real time: the state was published more than half a period after its deadline.
+    /// Real time: the state was published more than a period after its deadline (after the
+    /// next one).
     pub overruns: u64,
     /// Real time: steps that missed their deadline in any way (overrun, late or missing
     /// command), each counted once.
