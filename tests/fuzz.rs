@@ -280,7 +280,14 @@ impl Fuzzer {
                 }
                 vec![c]
             }
+            Kind::Duplicate if self.holding => {
+                // The gate remembers the sequences of accepted commands only (a refused one
+                // changes nothing), so a duplicate is a second copy of one of the test's own.
+                let c = self.own(self.latest, self.base);
+                vec![c, c]
+            }
             Kind::Duplicate => {
+                // Before the takeover: pairs with refused claims, counted as not_authority.
                 let slot = self.rng.below(DUPLICATE_IDS.len() as u64) as usize;
                 self.duplicate_sequence[slot] += 1 + self.rng.below(3);
                 let mut original = self.refused();

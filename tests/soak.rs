@@ -6,19 +6,23 @@
 //! cargo test --release -p system-tests --test soak -- --ignored --nocapture
 //! ```
 //!
-//! It flies `GTM_SOAK_S` simulated seconds (default 600: ten minutes of flight, 600 000
-//! exchanges) with `gtm-plant --mode lockstep` and a baseline `gtm-controller`; a shorter
-//! soak is `GTM_SOAK_S=30 cargo test …`. Lockstep runs as fast as the two processes answer
-//! each other, several times real time (about 9× on a 2-core VM, so the default flight takes
-//! about 70 s of wall time; `GTM_SOAK_S=5400` keeps them busy for about ten minutes).
-//! Lockstep makes "no lost samples" exact: every state
-//! must be answered (no missing or late command, no FAILSAFE, no rejected command), and the
-//! controller must have answered every state, the final one included. Memory must be flat:
-//! the resident set (VmRSS) of each process is sampled every few seconds, and at the end it
-//! may exceed its value at 20 % of the run by less than 10 % + 2 MiB (the reference at 20 %
-//! leaves out the start-up allocations). Both logs are kept at one row per simulated second,
-//! since they do grow with the flight (the plant's about 340 B a row, the controller's 152 B):
-//! the allowance then covers them for flights of up to about an hour and a half.
+//! It flies `GTM_SOAK_S` simulated seconds (whole seconds; default 600: ten minutes of
+//! flight, 600 000 exchanges) with `gtm-plant --mode lockstep` and a baseline
+//! `gtm-controller`; a shorter soak is `GTM_SOAK_S=30 cargo test …`. Lockstep runs as fast as
+//! the two processes answer each other, several times real time (4–9× on a 2-core VM, so the
+//! default flight takes one to three minutes of wall time; `GTM_SOAK_S=5400` keeps them busy
+//! for about ten).
+//!
+//! Lockstep makes "no lost samples" exact: every state must be answered (no missing or late
+//! command, no FAILSAFE, no rejected command), the controller must have answered every state,
+//! the final one included, and the log must have every row. Memory must be flat: the resident
+//! set (VmRSS from /proc) of each process is sampled every `GTM_SOAK_S`/300 s (0.25 to 2 s),
+//! and at the end it may exceed its value at 20 % of the run by less than 10 % + 2 MiB (the
+//! reference at 20 % leaves out the start-up allocations). Both logs are kept at one row per
+//! simulated second, since they do grow with the flight (the plant's about 340 B a row, the
+//! controller's 152 B): the allowance then covers them for flights of up to about an hour and
+//! a half. The RSS figures are printed before the other checks, so that a failed flight still
+//! shows them.
 
 use std::fs::File;
 use std::path::Path;

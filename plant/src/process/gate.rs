@@ -57,6 +57,9 @@ impl CommandGate {
         }
     }
 
+    /// Every check first, without touching the gate's state; only an accepted command is
+    /// remembered (duplicate detection) and may move the authority, so that a refused
+    /// command (a stale claim, a garbage id with a huge sequence) changes nothing.
     fn verdict(&mut self, c: &Command, latest_state: u64, answered: u64) -> Result<Command, usize> {
         if c.controller_id == 0 || c.header.sequence == 0 {
             return Err(reject::MALFORMED);
@@ -74,37 +77,43 @@ impl CommandGate {
         if c.answers_state < answered {
             return Err(reject::STALE);
         }
+        self.remember(c.controller_id, c.header.sequence);
+        self.take_authority(c.epoch, c.controller_id);
         Ok(self.clamped(c))
     }
 
-    /// Remembers the sequence; true when it is not newer than the last one from that id.
-    fn is_duplicate(&mut self, id: u32, sequence: u64) -> bool {
+    /// True when `sequence` is not newer than the last accepted one from `id`.
+    fn is_duplicate(&self, id: u32, sequence: u64) -> bool {
+        self.last_sequence.iter().any(|&(who, last)| who == id && sequence <= last)
+    }
+
+    fn remember(&mut self, id: u32, sequence: u64) {
         if let Some(slot) = self.last_sequence.iter_mut().find(|(who, _)| *who == id) {
-            if sequence <= slot.1 {
-                return true;
-            }
             slot.1 = sequence;
-            return false;
+            return;
         }
         self.last_sequence[self.next_slot] = (id, sequence);
         self.next_slot = (self.next_slot + 1) % REMEMBERED;
-        false
     }
 
-    fn check_authority(&mut self, epoch: u32, id: u32) -> Result<(), usize> {
-        let claim = (epoch, id);
+    /// Whether the claim (epoch, id) may command: the holder, or a claim above it that does
+    /// not skip epochs.
+    fn check_authority(&self, epoch: u32, id: u32) -> Result<(), usize> {
         match self.authority {
-            Some(holder) if claim == holder => Ok(()),
-            Some(holder) if claim < holder || epoch > holder.0.saturating_add(1) => {
+            Some(holder) if (epoch, id) == holder => Ok(()),
+            Some(holder) if (epoch, id) < holder || epoch > holder.0.saturating_add(1) => {
                 Err(reject::NOT_AUTHORITY)
             }
-            _ => {
-                if self.authority.is_some() {
-                    self.authority_changes += 1;
-                }
-                self.authority = Some(claim);
-                Ok(())
+            _ => Ok(()),
+        }
+    }
+
+    fn take_authority(&mut self, epoch: u32, id: u32) {
+        if self.authority != Some((epoch, id)) {
+            if self.authority.is_some() {
+                self.authority_changes += 1;
             }
+            self.authority = Some((epoch, id));
         }
     }
 
@@ -181,6 +190,19 @@ mod tests {
             assert!(g.judge(&cmd(1, 1, 2, 1), 1, 0).is_none(), "the old holder commanded");
             assert!(g.judge(&cmd(3, 2, 2, 1), 1, 0).is_some());
         }
+    }
+
+    #[test]
+    fn a_refused_command_changes_neither_the_authority_nor_the_duplicate_table() {
+        let mut g = CommandGate::new(RANGES);
+        assert!(g.judge(&cmd(5, 1, 1, 3), 3, 0).is_some());
+        // A claim with the next epoch that answers an old state: stale, and no takeover.
+        assert!(g.judge(&cmd(9, 2, 1, 1), 3, 3).is_none());
+        assert_eq!((g.rejected[reject::STALE], g.authority(), g.authority_changes), (1, Some((1, 5)), 0));
+        // A refused command with the holder's id and a huge sequence does not poison its
+        // duplicate detection.
+        assert!(g.judge(&cmd(5, 1, 1 << 40, 9), 3, 3).is_none(), "unknown state accepted");
+        assert!(g.judge(&cmd(5, 1, 2, 3), 3, 3).is_some(), "the holder's next command was refused");
     }
 
     #[test]
