@@ -91,7 +91,7 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
             runs.push(collect(&name, law, &out, failure));
         }
         if args.plots {
-            plot_scenario(&args.out.join(&name), &args.laws)?;
+            plot_scenario(&args.out.join(&name), &runs[runs.len() - args.laws.len()..])?;
         }
     }
     let margins = if args.margins { Some(margins(&args.out)?) } else { None };
@@ -220,14 +220,37 @@ fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
     t
 }
 
-/// `compare.svg` of one scenario: pitch, bank, elevator, aileron, first elastic mode and
-/// right-wing root moment of every law, with the baseline run's reference model.
-fn plot_scenario(dir: &Path, laws: &[Law]) -> Result<(), CliError> {
-    let logs: Vec<(Law, Option<crate::sim::Log>, Option<crate::sim::Log>)> = laws
+/// One flight's logs for the plots.
+struct FlightLogs {
+    law: Law,
+    controller: Option<crate::sim::Log>,
+    plant: Option<crate::sim::Log>,
+    diverged: bool,
+}
+
+impl FlightLogs {
+    fn log(&self, from_controller: bool) -> Option<&crate::sim::Log> {
+        if from_controller {
+            self.controller.as_ref()
+        } else {
+            self.plant.as_ref()
+        }
+    }
+}
+
+/// `compare.svg` of one scenario from its `runs`: pitch, bank, elevator, aileron, first
+/// elastic mode and right-wing root moment of every law, with the first run's reference model.
+fn plot_scenario(dir: &Path, runs: &[Run]) -> Result<(), CliError> {
+    let flights: Vec<FlightLogs> = runs
         .iter()
-        .map(|&law| {
-            let d = dir.join(law.name());
-            (law, read_log(&d.join("controller.csv")).ok(), read_log(&d.join("log.csv")).ok())
+        .map(|r| {
+            let d = dir.join(r.law.name());
+            FlightLogs {
+                law: r.law,
+                controller: read_log(&d.join("controller.csv")).ok(),
+                plant: read_log(&d.join("log.csv")).ok(),
+                diverged: r.diverged_at_s.is_some(),
+            }
         })
         .collect();
     let curve = |log: &crate::sim::Log, column: &str, name: String| {
@@ -245,40 +268,26 @@ fn plot_scenario(dir: &Path, laws: &[Law]) -> Result<(), CliError> {
     ];
     let mut panels = Vec::new();
     for (title, column, from_controller, model) in spec {
-        let mut curves: Vec<Curve> = logs
+        let mut curves: Vec<Curve> = flights
             .iter()
-            .filter_map(|(law, c, p)| {
-                curve((if from_controller { c } else { p }).as_ref()?, column, law.name().into())
-            })
+            .filter_map(|f| curve(f.log(from_controller)?, column, f.law.name().into()))
             .collect();
-        // The reference model of the first law's flight.
-        if let (Some(model), Some(c)) = (model, logs.first().and_then(|(_, c, _)| c.as_ref())) {
+        if let (Some(model), Some(c)) = (model, flights.first().and_then(|f| f.controller.as_ref())) {
             curves.extend(curve(c, model, "reference model".into()));
         }
-        let range = finished_range(dir, &logs, column, from_controller);
+        let range = finished_range(&flights, column, from_controller);
         panels.push(CurvePanel { title: title.to_string(), curves, range });
     }
     curve_panels(&panels, 3, &dir.join("compare.svg"))
 }
 
-/// The value range of `column` over the runs that finished (so that a diverged run does not
-/// flatten the others); `None` when none did.
-fn finished_range(
-    dir: &Path,
-    logs: &[(Law, Option<crate::sim::Log>, Option<crate::sim::Log>)],
-    column: &str,
-    from_controller: bool,
-) -> Option<(f64, f64)> {
-    let mut range: Option<(f64, f64)> = None;
-    for (law, c, p) in logs {
-        let summary = read_json(&dir.join(law.name()).join("plant_summary.json")).ok()?;
-        if summary["diverged_at_s"].as_f64().is_some() {
-            continue;
-        }
-        let log = if from_controller { c } else { p };
-        for v in log.as_ref().and_then(|l| l.column(column)).into_iter().flatten() {
-            range = Some(range.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
-        }
-    }
-    range
+/// The value range of `column` over the flights that did not diverge (so that a diverged one
+/// does not flatten the others); `None` when all did.
+fn finished_range(flights: &[FlightLogs], column: &str, from_controller: bool) -> Option<(f64, f64)> {
+    let values = flights
+        .iter()
+        .filter(|f| !f.diverged)
+        .filter_map(|f| f.log(from_controller)?.column(column))
+        .flatten();
+    values.fold(None, |range, v| Some(range.map_or((v, v), |(lo, hi): (f64, f64)| (lo.min(v), hi.max(v)))))
 }
