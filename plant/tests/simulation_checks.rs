@@ -2,6 +2,8 @@
 //! linear model's doublet response, convergence to the single-rate reference, full against
 //! reduced model, determinism.
 
+use std::f64::consts::TAU;
+
 use nalgebra::{DMatrix, DVector, Vector3};
 use plant::dynamics::{Controls, Environment, StateLayout};
 use plant::frames::direction_cosines;
@@ -213,12 +215,14 @@ fn multirate_converges_to_the_reference() {
     println!("{:>9} {:>3} {:>12} {:>12}", "rate [Hz]", "r", "|dtheta|", "max |dq_e|");
     let mut table = Vec::new();
     for rate in [1000.0, 2000.0] {
-        for r in [1, 2, 4, 8] {
+        for r in [4, 8, 16] {
             let options = MultiRateOptions {
                 coupling_rate_hz: rate,
                 elastic_substeps: r,
                 ..MultiRateOptions::default()
             };
+            let in_use = MultiRate::new(&model, &t.state, &t.controls, &env, options).unwrap().elastic_substeps();
+            assert_eq!(in_use, r, "{rate} Hz: {r} sub-steps asked, {in_use} used");
             let x = fly_multirate(&model, &t.state, &t.controls, &env, options, duration, |s| {
                 doublet(&t.controls, s)
             })
@@ -234,16 +238,16 @@ fn multirate_converges_to_the_reference() {
     }
     let at = |rate: f64, r: usize| table.iter().find(|e| e.0 == rate && e.1 == r).copied().unwrap();
     // The elastic coordinates converge monotonically in both r and the coupling rate.
-    for r in [1, 2, 4, 8] {
+    for r in [4, 8, 16] {
         assert!(at(2000.0, r).3 < at(1000.0, r).3, "r = {r}: no gain from 1 to 2 kHz");
     }
     for rate in [1000.0, 2000.0] {
-        for (r0, r1) in [(1, 2), (2, 4), (4, 8)] {
+        for (r0, r1) in [(4, 8), (8, 16)] {
             assert!(at(rate, r1).3 < at(rate, r0).3, "{rate} Hz: no gain from r = {r0} to {r1}");
         }
     }
-    // The attitude error is already small and falls overall.
-    assert!(at(2000.0, 8).2 < at(1000.0, 1).2 / 5.0, "theta: no convergence");
+    // The attitude error is already small (it is set by the rigid body's multistep formula, not
+    // by the sub-steps).
     assert!(table.iter().all(|e| e.2 < 1e-6), "theta errors above 1e-6 rad");
 }
 
@@ -323,4 +327,65 @@ fn multirate_refuses_bad_options() {
     ] {
         assert!(MultiRate::new(&model, &t.state, &t.controls, &env, options).is_err());
     }
+}
+
+/// The stiffest retained mode (2051 Hz at n = 5) must lose its energy at the rate of its
+/// aerodynamic damping (the linear model's eigenvalue) times what the held feedback keeps of
+/// it, not gain it: the aeroelastic
+/// feedback held over an elastic sub-step keeps only sin(ω h)/(ω h) of a mode's damping, which
+/// turns negative beyond ω h = π (at the old fixed 4 sub-steps, ω h = 3.22, and the mode grew by
+/// e^(0.045 t)). The integrator raises the sub-steps until ω h ≤ 1 rad.
+#[test]
+fn stiffest_mode_decays_at_its_aerodynamic_rate() {
+    let model = gtm(5);
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let layout = StateLayout::of(&model);
+    let (n, n_e) = (layout.n_dof(), layout.n_e);
+    let modes = plant::modal::vacuum_modes(&model).unwrap();
+    let last = n - 1;
+    let omega = modes.omega_squared[last].sqrt();
+    let lin = linearize(&model, &t.state, &t.controls, &env, 1e-6).unwrap();
+    let sigma = plant::linear::eigenvalues(&lin.a)
+        .unwrap()
+        .iter()
+        .min_by(|a, b| (a.value.im.abs() - omega).abs().total_cmp(&(b.value.im.abs() - omega).abs()))
+        .unwrap()
+        .value
+        .re;
+    // Displace the mode by η = 1e-3 (√kg·m): its elastic part in q_e.
+    let mut x0 = t.state.clone();
+    x0.rows_mut(StateLayout::ELASTIC, n_e).axpy(1e-3, &modes.elastic_part(last), 1.0);
+    let options = MultiRateOptions::default();
+    let m = MultiRate::new(&model, &x0, &t.controls, &env, options).unwrap();
+    let (_, omega_h) = m.stiffest_omega_h();
+    println!("stiffest mode {:.1} Hz: {} sub-steps, omega*h = {omega_h:.3}", omega / TAU, m.elastic_substeps());
+    assert!(m.elastic_substeps() >= options.elastic_substeps && omega_h <= 1.0 + 1e-12);
+    drop(m);
+    let duration = 2.0;
+    let states = fly_multirate(&model, &x0, &t.controls, &env, options, duration, |_| t.controls);
+    let d = modes.shapes.view((6, 6), (n_e, n_e)).into_owned().lu();
+    let to_modal = modes.shapes.transpose() * model.structure.mass.m0();
+    let energy = |x: &DVector<f64>| {
+        let eta = d.solve(&x.rows(StateLayout::ELASTIC, n_e).into_owned()).unwrap()[n_e - 1];
+        let rate = (to_modal.row(last) * x.rows(layout.velocity(), n))[0];
+        0.5 * (rate * rate + omega * omega * eta * eta)
+    };
+    // Energies averaged over the first and last 0.1 s (the mode exchanges a little energy with
+    // the others over its period).
+    let window = 100;
+    let mean = |s: &[DVector<f64>]| s.iter().map(&energy).sum::<f64>() / s.len() as f64;
+    let (start, end) = (mean(&states[..window]), mean(&states[states.len() - window..]));
+    let measured = (end / start).ln() / (2.0 * (duration - 0.1));
+    // The held feedback keeps the fraction sin(ω h)/(ω h) of the damping (0.84 at 1 rad).
+    let expected = sigma * omega_h.sin() / omega_h;
+    println!(
+        "energy decay rate {measured:.3} 1/s; linear model's eigenvalue real part {sigma:.3} 1/s, \
+         times sin(wh)/(wh): {expected:.3} 1/s"
+    );
+    assert!(sigma < 0.0, "the linear model says the mode is damped ({sigma})");
+    assert!(
+        (measured - expected).abs() < 0.1 * expected.abs(),
+        "the stiffest mode's energy decays at {measured} 1/s, expected {expected} (eigenvalue {sigma})"
+    );
 }

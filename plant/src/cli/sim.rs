@@ -71,7 +71,7 @@ fn summary_json(p: &crate::sim::Prepared, log: &Log, s: &Summary) -> serde_json:
         "n": p.model.options.n_shape,
         "reduced_modes": p.scenario.model.reduced_modes,
         "coupling_rate_hz": p.scenario.integrator.coupling_rate_hz,
-        "elastic_substeps": p.scenario.integrator.elastic_substeps,
+        "elastic_substeps": (p.scenario.integrator.kind == IntegratorKind::Multirate).then_some(s.inner_steps),
         "sim_time_s": s.sim_time_s,
         "wall_time_s": s.wall_time_s,
         "real_time_factor": s.real_time_factor(),
@@ -98,7 +98,9 @@ fn summary_text(p: &crate::sim::Prepared, log: &Log, s: &Summary, out: &Path) ->
         writeln!(t, "model         n = {}, {} elastic coordinates", p.model.options.n_shape, p.model.n_e());
     let i = &p.scenario.integrator;
     let detail = match i.kind {
-        IntegratorKind::Multirate => format!("{} elastic sub-steps", i.elastic_substeps),
+        IntegratorKind::Multirate => {
+            format!("{} elastic sub-steps (at least {} asked)", s.inner_steps, i.elastic_substeps)
+        }
         IntegratorKind::Rk4 => format!("fixed step {} s", i.rk4_step_s),
         IntegratorKind::Dopri5 => {
             format!("adaptive, tolerances {:e} / {:e}", i.relative_tolerance, i.absolute_tolerance)

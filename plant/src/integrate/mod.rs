@@ -10,5 +10,5 @@ mod multirate;
 mod rk4;
 
 pub use dopri::{AdaptiveStats, DormandPrince, Tolerances};
-pub use multirate::{Handoff, MultiRate, MultiRateError, MultiRateOptions};
+pub use multirate::{Handoff, MultiRate, MultiRateError, MultiRateOptions, MAX_SUBSTEP_TURN_RAD};
 pub use rk4::Rk4;

@@ -18,12 +18,14 @@
 //!    passes;
 //! 2. it hands G_e,k and the dynamic pressure to the elastic thread, which advances
 //!    (η, η̇) over r sub-steps h = H/r: each mode's oscillator η̈ + ω² η = F(t) is integrated
-//!    exactly for a forcing quadratic in time (no stability limit, no numerical dissipation:
-//!    ω·h may exceed 2.83, and the energy of an undamped mode is kept); the forcing is the
-//!    aeroelastic feedback of the elastic motion itself, q̄ J_η η + (q̄/U) J_η̇ η̇, re-evaluated
-//!    at every sub-step (the modal aerodynamic stiffness and damping J_η, J_η̇ per unit q̄ are
-//!    computed once at the start), plus the rest of G_e, extrapolated quadratically from the
-//!    last three macro steps;
+//!    exactly for a forcing quadratic in time (no numerical dissipation: the energy of an
+//!    undamped mode is kept at any ω·h); the forcing is the aeroelastic feedback of the elastic
+//!    motion itself, q̄ J_η η + (q̄/U) J_η̇ η̇, evaluated at every sub-step's start and held over
+//!    it (the modal aerodynamic stiffness and damping J_η, J_η̇ per unit q̄ are computed once at
+//!    the start), plus the rest of G_e, extrapolated quadratically from the last three macro
+//!    steps. The held feedback is what limits h: r is raised until the stiffest mode turns by
+//!    at most [`MAX_SUBSTEP_TURN_RAD`] per sub-step, where it keeps 84 % of its aerodynamic
+//!    damping (beyond ω·h = π it would feed the mode instead);
 //! 3. meanwhile the main thread advances s_r, R and Θ by fourth-order Adams–Bashforth over
 //!    the macro step, on the part of ṡ_r that does not move with the elastic motion (the
 //!    elastic thread integrates the rigid rows of the aeroelastic feedback over its sub-steps
@@ -66,11 +68,25 @@ use crate::model::{Model, Support};
 pub struct MultiRateOptions {
     /// Coupling (rigid-body, macro-step) rate, Hz.
     pub coupling_rate_hz: f64,
-    /// Elastic sub-steps per macro step, r.
+    /// Elastic sub-steps per macro step, r, at least: the integrator raises it until the
+    /// stiffest mode turns by at most [`MAX_SUBSTEP_TURN_RAD`] per sub-step
+    /// ([`MultiRate::elastic_substeps`] is the number in use).
     pub elastic_substeps: usize,
     /// How the elastic thread waits for the next macro step.
     pub handoff: Handoff,
 }
+
+/// The largest phase ω h the stiffest mode may turn through in one elastic sub-step.
+///
+/// Within a sub-step the aeroelastic feedback is held at its value at the sub-step's start, so
+/// a mode's aerodynamic damping c η̇ does work −c A² ω sin(ω h) / 2 per sub-step on an
+/// oscillation of amplitude A, instead of −c A² ω² h / 2: the held feedback keeps the fraction
+/// sin(ω h)/(ω h) of the damping. The fraction falls to zero at ω h = π and is negative beyond,
+/// where the scheme feeds energy into the mode. With the notional GTM at n = 5 the stiffest mode
+/// (2051 Hz) turns 3.22 rad in a 4 kHz sub-step: it grew by e^(0.045 t) instead of decaying by
+/// e^(−1.97 t), and a closed-loop flight diverged after 287 s. One radian keeps 84 % of the
+/// stiffest mode's damping and all but a fraction (ω h)²/6 of the others'.
+pub const MAX_SUBSTEP_TURN_RAD: f64 = 1.0;
 
 impl Default for MultiRateOptions {
     fn default() -> Self {
@@ -402,6 +418,8 @@ fn spawn_elastic_thread(
 /// The production integrator with its elastic thread.
 pub struct MultiRate {
     options: MultiRateOptions,
+    /// Elastic sub-steps per macro step in use (at least the options').
+    substeps: usize,
     macro_step: f64,
     frame: ModalFrame,
     layout: StateLayout,
@@ -462,6 +480,7 @@ impl MultiRate {
             aeroelastic_feedback(model, &frame, x0, u0, env, &mut scratch)?;
         let control_effect = control_effectiveness(model, &frame, x0, u0, env, &mut scratch)?;
         let omega_max = frame.omega_squared.iter().cloned().fold(0.0, f64::max).sqrt();
+        let substeps = elastic_substeps(&options, omega_max);
         let rigid_feedback =
             (stiffness_feedback.rows(0, 6).into_owned(), damping_feedback.rows(0, 6).into_owned());
         let feedback_full = (stiffness_feedback.clone(), damping_feedback.clone());
@@ -470,7 +489,7 @@ impl MultiRate {
         let oscillators = ElasticOscillators::new(
             &frame.omega_squared,
             macro_step,
-            options.elastic_substeps,
+            substeps,
             stiffness_feedback,
             damping_feedback,
         );
@@ -500,6 +519,7 @@ impl MultiRate {
         let n = layout.n_dof();
         let mut integrator = MultiRate {
             options,
+            substeps,
             macro_step,
             layout,
             time: 0.0,
@@ -613,6 +633,12 @@ impl MultiRate {
         self.options
     }
 
+    /// Elastic sub-steps per macro step in use: the options' number, raised until the stiffest
+    /// mode turns by at most [`MAX_SUBSTEP_TURN_RAD`] per sub-step.
+    pub fn elastic_substeps(&self) -> usize {
+        self.substeps
+    }
+
     /// Simulation time, s.
     pub fn time(&self) -> f64 {
         self.time
@@ -629,12 +655,10 @@ impl MultiRate {
     }
 
     /// (ω_max H, ω_max h): the stiffest retained mode against the macro step and the elastic
-    /// sub-step (the exact oscillator propagation has no stability limit in either).
+    /// sub-step (the exact oscillator propagation has no stability limit; the feedback held over
+    /// a sub-step keeps ω_max h within [`MAX_SUBSTEP_TURN_RAD`]).
     pub fn stiffest_omega_h(&self) -> (f64, f64) {
-        (
-            self.omega_max * self.macro_step,
-            self.omega_max * self.macro_step / self.options.elastic_substeps as f64,
-        )
+        (self.omega_max * self.macro_step, self.omega_max * self.macro_step / self.substeps as f64)
     }
 
     /// Frequency of the stiffest retained elastic mode, Hz.
@@ -879,6 +903,17 @@ fn check_options(model: &Model, options: &MultiRateOptions) -> Result<(), MultiR
         });
     }
     Ok(())
+}
+
+/// The sub-steps in use: the options' number, or more so that ω_max h ≤ [`MAX_SUBSTEP_TURN_RAD`].
+fn elastic_substeps(options: &MultiRateOptions, omega_max: f64) -> usize {
+    let turn = omega_max / options.coupling_rate_hz;
+    let needed = (turn / MAX_SUBSTEP_TURN_RAD).ceil();
+    if needed.is_finite() && needed > options.elastic_substeps as f64 {
+        needed as usize
+    } else {
+        options.elastic_substeps
+    }
 }
 
 /// q̄ and the airspeed at the body origin.

@@ -294,6 +294,9 @@ pub struct Summary {
     pub stiffest_mode_hz: f64,
     /// ω_max times the macro step and times the innermost step.
     pub omega_h: (f64, f64),
+    /// Innermost steps per macro step: the elastic sub-steps in use, the RK4 steps, 1 for the
+    /// adaptive reference (whose own steps are its business).
+    pub inner_steps: usize,
 }
 
 impl Summary {
@@ -344,6 +347,7 @@ pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary)
         integrator,
         stiffest_mode_hz: omega_max / std::f64::consts::TAU,
         omega_h: (omega_max * macro_step, omega_max * inner_step),
+        inner_steps: (macro_step / inner_step).round() as usize,
     };
     Ok((log, summary))
 }
@@ -364,7 +368,8 @@ fn driver_for(
             };
             let m =
                 MultiRate::new(&p.model, x0, &p.trim.controls, env, options).map_err(SimError::Integrator)?;
-            (Driver::MultiRate(Box::new(m)), "multirate", macro_step / i.elastic_substeps as f64)
+            let inner_step = macro_step / m.elastic_substeps() as f64;
+            (Driver::MultiRate(Box::new(m)), "multirate", inner_step)
         }
         IntegratorKind::Rk4 => {
             let substeps = (macro_step / i.rk4_step_s).round() as usize;
