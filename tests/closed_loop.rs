@@ -185,6 +185,12 @@ fn gtm_fly_flies_a_scenario_with_setpoints_and_writes_its_summary_and_plots() {
     assert_eq!(number(&summary, &["plant", "steps"]), 3000.0);
     assert_eq!(number(&summary, &["plant", "missing_commands"]), 0.0);
     assert_eq!(number(&summary, &["controller", "profiles"]), 1.0, "the reference profile did not arrive");
+    // The MAVLink bridge ran beside the flight and saw its states.
+    assert!(
+        number(&summary, &["bridge", "states"]) > 2000.0,
+        "the bridge saw too few states: {}",
+        summary["bridge"]
+    );
     // The pitch setpoint was tracked: within 0.5° of +1° above trim by the end.
     let log = String::from_utf8(read(&out, "controller.csv")).unwrap();
     let last: Vec<f64> = log.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();

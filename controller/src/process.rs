@@ -343,7 +343,10 @@ fn answer(
     loop {
         let received_ns = monotonic_ns();
         if let Some(p) = take_profile(&ports, &mut report)? {
-            profile = Some(p);
+            // Several publishers (gtm fly, the MAVLink bridge): the latest sent is in force.
+            if profile.is_none_or(|current| p.header.sent_ns >= current.header.sent_ns) {
+                profile = Some(p);
+            }
         }
         let sp = setpoint(profile.as_ref(), &hold, state.header.sim_time_s);
         let m = measurement(&state);
@@ -450,16 +453,19 @@ fn wait_for_profile(
     }
 }
 
-/// The newest valid profile queued, if any; invalid ones are counted and dropped.
+/// The newest valid profile queued (by send time: the publishers' histories reach a late
+/// subscriber in no particular order), if any; invalid ones are counted and dropped.
 fn take_profile(
     ports: &Ports,
     report: &mut ControllerReport,
 ) -> Result<Option<ReferenceProfile>, ControllerError> {
-    let mut newest = None;
+    let mut newest: Option<ReferenceProfile> = None;
     while let Some(p) = ports.reference.try_receive()? {
         if p.check().is_ok() {
             report.profiles += 1;
-            newest = Some(p);
+            if newest.is_none_or(|n| p.header.sent_ns >= n.header.sent_ns) {
+                newest = Some(p);
+            }
         } else {
             report.bad_profiles += 1;
         }

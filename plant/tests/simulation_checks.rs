@@ -221,7 +221,8 @@ fn multirate_converges_to_the_reference() {
                 elastic_substeps: r,
                 ..MultiRateOptions::default()
             };
-            let in_use = MultiRate::new(&model, &t.state, &t.controls, &env, options).unwrap().elastic_substeps();
+            let in_use =
+                MultiRate::new(&model, &t.state, &t.controls, &env, options).unwrap().elastic_substeps();
             assert_eq!(in_use, r, "{rate} Hz: {r} sub-steps asked, {in_use} used");
             let x = fly_multirate(&model, &t.state, &t.controls, &env, options, duration, |s| {
                 doublet(&t.controls, s)
@@ -359,7 +360,11 @@ fn stiffest_mode_decays_at_its_aerodynamic_rate() {
     let options = MultiRateOptions::default();
     let m = MultiRate::new(&model, &x0, &t.controls, &env, options).unwrap();
     let (_, omega_h) = m.stiffest_omega_h();
-    println!("stiffest mode {:.1} Hz: {} sub-steps, omega*h = {omega_h:.3}", omega / TAU, m.elastic_substeps());
+    println!(
+        "stiffest mode {:.1} Hz: {} sub-steps, omega*h = {omega_h:.3}",
+        omega / TAU,
+        m.elastic_substeps()
+    );
     assert!(m.elastic_substeps() >= options.elastic_substeps && omega_h <= 1.0 + 1e-12);
     drop(m);
     let duration = 2.0;

@@ -239,3 +239,183 @@ impl ControllerRuntime {
         self.adaptive.validate()
     }
 }
+
+/// Where the ground station's map puts the body origin's NED origin.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Home {
+    /// Geodetic latitude, degrees north.
+    pub latitude_deg: f64,
+    /// Longitude, degrees east.
+    pub longitude_deg: f64,
+    /// Height of the NED origin above mean sea level, m (the plant's altitude is −Z above it).
+    pub altitude_m: f64,
+}
+
+impl Default for Home {
+    /// NASA Wallops Flight Facility, where the AirSTAR GTM flew; the origin at sea level.
+    fn default() -> Self {
+        Self { latitude_deg: 37.9402, longitude_deg: -75.4664, altitude_m: 0.0 }
+    }
+}
+
+/// `[bridge.rates]`: telemetry rates, Hz of simulated time (decimated from the plant's
+/// stream; 0 turns a message off). The heartbeat is in wall-clock time.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeRates {
+    /// HEARTBEAT, Hz of wall-clock time.
+    pub heartbeat_hz: f64,
+    /// SYS_STATUS.
+    pub sys_status_hz: f64,
+    /// ATTITUDE.
+    pub attitude_hz: f64,
+    /// GLOBAL_POSITION_INT.
+    pub global_position_int_hz: f64,
+    /// VFR_HUD.
+    pub vfr_hud_hz: f64,
+    /// SERVO_OUTPUT_RAW.
+    pub servo_output_raw_hz: f64,
+    /// NAMED_VALUE_FLOAT: tip deflections, root bending moments, modal amplitudes (each name
+    /// at this rate).
+    pub named_value_float_hz: f64,
+}
+
+impl Default for BridgeRates {
+    fn default() -> Self {
+        Self {
+            heartbeat_hz: 1.0,
+            sys_status_hz: 2.0,
+            attitude_hz: 50.0,
+            global_position_int_hz: 10.0,
+            vfr_hud_hz: 10.0,
+            servo_output_raw_hz: 10.0,
+            named_value_float_hz: 10.0,
+        }
+    }
+}
+
+impl BridgeRates {
+    /// (field, rate) of the streams decimated from the plant's samples.
+    pub fn streams(&self) -> [(&'static str, f64); 6] {
+        [
+            ("sys_status_hz", self.sys_status_hz),
+            ("attitude_hz", self.attitude_hz),
+            ("global_position_int_hz", self.global_position_int_hz),
+            ("vfr_hud_hz", self.vfr_hud_hz),
+            ("servo_output_raw_hz", self.servo_output_raw_hz),
+            ("named_value_float_hz", self.named_value_float_hz),
+        ]
+    }
+}
+
+/// `[bridge]`: the MAVLink bridge `gtm-bridge` (SYSTEM.md "Bridge").
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// MAVLink system id of the aircraft (1…255).
+    pub system_id: u8,
+    /// Where telemetry goes (`udpout`), `ip:port`.
+    pub gcs: String,
+    /// The bridge's own UDP socket, where commands arrive, `ip:port` (port 0: any free one).
+    /// Loopback by default; another address is the user's explicit choice.
+    pub bind: String,
+    /// The NED origin on the map.
+    pub home: Home,
+    /// Telemetry rates.
+    pub rates: BridgeRates,
+    /// Modal amplitudes sent as NAMED_VALUE_FLOAT `eta7`, `eta8`, … (0…8).
+    pub modal_amplitudes: usize,
+    /// MAVLink 2 signing key, 64 hex digits (32 bytes); when set, unsigned or wrongly signed
+    /// messages are refused and counted, and the telemetry is signed.
+    pub signing_key: Option<String>,
+    /// Climb or descent rate of an altitude change, m/s (the setpoint ramps at it).
+    pub climb_rate_m_s: f64,
+    /// Acceleration of a speed change, m/s².
+    pub speed_rate_m_s2: f64,
+    /// Rate of an attitude setpoint change, rad/s.
+    pub attitude_rate_rad_s: f64,
+    /// MANUAL_CONTROL: pitch attitude offset at full stick (x = ±1000), rad.
+    pub manual_pitch_rad: f64,
+    /// MANUAL_CONTROL: bank angle at full stick (y = ±1000), rad.
+    pub manual_bank_rad: f64,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            system_id: 1,
+            gcs: "127.0.0.1:14550".into(),
+            bind: "127.0.0.1:0".into(),
+            home: Home::default(),
+            rates: BridgeRates::default(),
+            modal_amplitudes: 4,
+            signing_key: None,
+            climb_rate_m_s: 10.0,
+            speed_rate_m_s2: 1.0,
+            attitude_rate_rad_s: 0.05,
+            manual_pitch_rad: 10f64.to_radians(),
+            manual_bank_rad: 30f64.to_radians(),
+        }
+    }
+}
+
+impl BridgeConfig {
+    /// Checks the ranges and formats; the error names the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.system_id == 0 {
+            return Err(refuse("bridge.system_id", "0 is the broadcast id: must be 1 to 255".into()));
+        }
+        for (field, address) in [("bridge.gcs", &self.gcs), ("bridge.bind", &self.bind)] {
+            if address.parse::<std::net::SocketAddr>().is_err() {
+                return Err(refuse(field, format!("'{address}': not an ip:port address")));
+            }
+        }
+        let h = &self.home;
+        if !(h.latitude_deg.is_finite() && h.latitude_deg.abs() <= 85.0) {
+            return Err(refuse(
+                "bridge.home.latitude_deg",
+                format!("{}: must be within ±85", h.latitude_deg),
+            ));
+        }
+        if !(h.longitude_deg.is_finite() && h.longitude_deg.abs() <= 180.0) {
+            let reason = format!("{}: must be within ±180", h.longitude_deg);
+            return Err(refuse("bridge.home.longitude_deg", reason));
+        }
+        if !(h.altitude_m.is_finite() && (-500.0..=10_000.0).contains(&h.altitude_m)) {
+            return Err(refuse("bridge.home.altitude_m", format!("{}: must be -500 to 10000", h.altitude_m)));
+        }
+        positive("bridge.rates.heartbeat_hz", self.rates.heartbeat_hz, 10.0)?;
+        for (field, rate) in self.rates.streams() {
+            if !(rate.is_finite() && (0.0..=1000.0).contains(&rate)) {
+                return Err(refuse(&format!("bridge.rates.{field}"), format!("{rate}: must be 0 to 1000")));
+            }
+        }
+        if self.modal_amplitudes > crate::wire::MAX_MODES {
+            let reason = format!("{}: at most {}", self.modal_amplitudes, crate::wire::MAX_MODES);
+            return Err(refuse("bridge.modal_amplitudes", reason));
+        }
+        if let Some(key) = &self.signing_key {
+            signing_key(key).map_err(|reason| refuse("bridge.signing_key", reason))?;
+        }
+        positive("bridge.climb_rate_m_s", self.climb_rate_m_s, 100.0)?;
+        positive("bridge.speed_rate_m_s2", self.speed_rate_m_s2, 20.0)?;
+        positive("bridge.attitude_rate_rad_s", self.attitude_rate_rad_s, 1.0)?;
+        positive("bridge.manual_pitch_rad", self.manual_pitch_rad, std::f64::consts::FRAC_PI_6)?;
+        positive("bridge.manual_bank_rad", self.manual_bank_rad, std::f64::consts::FRAC_PI_3)
+    }
+}
+
+/// A MAVLink 2 signing key from its 64 hex digits.
+pub fn signing_key(hex: &str) -> Result<[u8; 32], String> {
+    let hex = hex.trim();
+    if hex.len() != 64 {
+        return Err(format!("{} characters: a key is 64 hex digits (32 bytes)", hex.len()));
+    }
+    let mut key = [0u8; 32];
+    for (k, byte) in key.iter_mut().enumerate() {
+        let pair = hex.get(2 * k..2 * k + 2).ok_or("not ASCII hex digits")?;
+        *byte = u8::from_str_radix(pair, 16).map_err(|_| format!("'{pair}' at {}: not hex digits", 2 * k))?;
+    }
+    Ok(key)
+}

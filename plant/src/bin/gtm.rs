@@ -140,6 +140,13 @@ enum Command {
         /// Control law (baseline, mrac, ocm), instead of the scenario's `[controller] law`.
         #[arg(long, value_parser = Law::parse)]
         law: Option<Law>,
+        /// Do not start the MAVLink bridge.
+        #[arg(long)]
+        no_bridge: bool,
+        /// Ground station address for the bridge's telemetry, ip:port (the scenario's
+        /// `[bridge] gcs` when absent, 127.0.0.1:14550 by default).
+        #[arg(long, value_name = "IP:PORT")]
+        gcs: Option<String>,
     },
     /// Fly every scenario of a directory with each law (lockstep, through the processes) and
     /// compare: tables, plots and the time-delay margins of MRAC and OCM.
@@ -222,8 +229,9 @@ fn main() -> ExitCode {
         Command::Compare { scenarios, out, laws, no_plots, no_margins, prefix } => {
             run_compare(&CompareArgs { scenarios, out, laws, plots: !no_plots, margins: !no_margins, prefix })
         }
-        Command::Fly { scenario, out, lockstep, prefix, no_plots, rt_priority, law } => {
-            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots, rt_priority, law })
+        Command::Fly { scenario, out, lockstep, prefix, no_plots, rt_priority, law, no_bridge, gcs } => {
+            let bridge = (!no_bridge).then_some(gcs);
+            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots, rt_priority, law, bridge })
         }
     };
     match result {

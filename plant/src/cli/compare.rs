@@ -86,6 +86,7 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
                 plots: false,
                 rt_priority: None,
                 law: Some(law),
+                bridge: None,
             };
             let failure = run_fly(&fly).err().map(|e| e.to_string());
             runs.push(collect(&name, law, &out, failure));

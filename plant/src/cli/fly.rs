@@ -1,7 +1,8 @@
-//! `gtm fly`: the main job. Starts the controller and plant processes (siblings of the `gtm`
-//! executable) in a fresh iceoryx2 domain, publishes the scenario's reference profile, flies
-//! the scenario closed loop (real time by default, `--lockstep` as fast as possible), reaps the
-//! children, and prints and writes the summary with plots.
+//! `gtm fly`: the main job. Starts the controller, MAVLink bridge and plant processes
+//! (siblings of the `gtm` executable) in a fresh iceoryx2 domain, publishes the scenario's
+//! reference profile, flies the scenario closed loop (real time by default, `--lockstep` as
+//! fast as possible), stops the bridge when the plant is done, reaps the children, and prints
+//! and writes the summary with plots.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -32,6 +33,9 @@ pub struct FlyArgs {
     pub rt_priority: Option<i32>,
     /// The control law, instead of the scenario's `[controller] law`.
     pub law: Option<schemas::config::Law>,
+    /// Start the MAVLink bridge, with this ground station address instead of the scenario's
+    /// `[bridge] gcs` when given; no bridge when `None`.
+    pub bridge: Option<Option<String>>,
 }
 
 fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
@@ -109,6 +113,15 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
     children
         .0
         .push(("gtm-controller", controller.map_err(|e| fail(&controller_exe.display().to_string(), e))?));
+    if let Some(gcs) = &args.bridge {
+        let bridge_exe = sibling("gtm-bridge")?;
+        let mut bridge = common(&bridge_exe);
+        if let Some(address) = gcs {
+            bridge.arg("--gcs").arg(address);
+        }
+        let bridge = bridge.spawn().map_err(|e| fail(&bridge_exe.display().to_string(), e))?;
+        children.0.push(("gtm-bridge", bridge));
+    }
     let plant = plant.spawn();
     children.0.push(("gtm-plant", plant.map_err(|e| fail(&plant_exe.display().to_string(), e))?));
     eprintln!(
@@ -157,11 +170,14 @@ fn supervise(
         if (failed || plant_done || services::termination_requested()) && stopping.is_none() {
             stopping = Some(Instant::now());
             if failed {
-                terminate_running(children, &done);
+                terminate(children, &done, |_| true);
+            } else if plant_done {
+                // The bridge serves the ground station until the flight is over.
+                terminate(children, &done, |name| name == "gtm-bridge");
             }
         }
         if stopping.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
-            terminate_running(children, &done);
+            terminate(children, &done, |_| true);
         }
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -169,9 +185,10 @@ fn supervise(
     Ok(done.into_iter().flatten().collect())
 }
 
-fn terminate_running(children: &Children, done: &[Option<ExitStatus>]) {
-    for ((_, child), d) in children.0.iter().zip(done) {
-        if d.is_none() {
+/// Sends SIGTERM to the children still running whose name `which` selects.
+fn terminate(children: &Children, done: &[Option<ExitStatus>], which: impl Fn(&str) -> bool) {
+    for ((name, child), d) in children.0.iter().zip(done) {
+        if d.is_none() && which(name) {
             // SAFETY: sending SIGTERM to a child we spawned and have not reaped yet.
             unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
         }
@@ -265,8 +282,23 @@ fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String,
         plant["authority"]["epoch"]
     );
     let _ = writeln!(t, "rejected       {}", plant["rejected"]);
-    let combined =
-        serde_json::json!({"mode": mode, "prefix": prefix, "plant": plant, "controller": controller});
+    let bridge =
+        if args.bridge.is_some() { Some(read_json(&args.out.join("bridge_summary.json"))?) } else { None };
+    if let Some(b) = &bridge {
+        let _ = writeln!(
+            t,
+            "mavlink        udp {} → {}: {} states, sent {}; inbound {} datagrams, {} defects",
+            b["local"].as_str().unwrap_or("?"),
+            b["gcs"].as_str().unwrap_or("?"),
+            b["states"],
+            b["sent"],
+            b["datagrams"],
+            b["defects_total"]
+        );
+    }
+    let combined = serde_json::json!({
+        "mode": mode, "prefix": prefix, "plant": plant, "controller": controller, "bridge": bridge
+    });
     let path = args.out.join("fly_summary.json");
     let text = serde_json::to_string_pretty(&combined).unwrap_or_default() + "\n";
     std::fs::write(&path, text).map_err(|e| fail(&path.display().to_string(), e))?;

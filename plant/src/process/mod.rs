@@ -122,6 +122,12 @@ pub fn load_flight(path: Option<&Path>) -> Result<(Scenario, String, PathBuf), S
     }
 }
 
+/// The admissible command ranges [F_e, δa, δe, δr] of a flight: the scenario's `[plant.limits]`,
+/// or the model's control limits.
+pub fn command_ranges(runtime: &schemas::config::PlantRuntime) -> [[f64; 2]; 4] {
+    runtime.limits.map(|l| l.ranges()).unwrap_or_else(|| ControlLimits::default().ranges())
+}
+
 /// What a finished plant run reports.
 pub struct PlantReport {
     /// Counters and latencies.
@@ -202,7 +208,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
     let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(crate::model::ModelError::Modal(e)))?;
     let projection = sim::modal_projection(&p.model, &modes);
     let runtime = p.scenario.plant;
-    let ranges = runtime.limits.map(|l| l.ranges()).unwrap_or_else(|| ControlLimits::default().ranges());
+    let ranges = command_ranges(&runtime);
     let mut plant = Plant {
         p,
         runtime,

@@ -20,6 +20,10 @@
 //! [controller.adaptive]  # mrac, ocm: gamma, nu, theta_max, filter_hz (schemas::config::AdaptiveConfig)
 //! [[setpoint]]  # closed loop: time_s, ramp_s, theta_rad, phi_rad, airspeed_m_s, altitude_m
 //!               # (absent values carry over from the previous point; the first from trim)
+//! [bridge]      # gtm-bridge: system_id, gcs, bind, modal_amplitudes, signing_key, climb_rate_m_s,
+//!               # speed_rate_m_s2, attitude_rate_rad_s, manual_pitch_rad, manual_bank_rad;
+//!               # [bridge.home] latitude_deg, longitude_deg, altitude_m; [bridge.rates] *_hz
+//!               # (schemas::config::BridgeConfig)
 //! [fault]       # the flown aircraft only: elevator_effectiveness, wing_stiffness_factor,
 //!               # cg_shift_mac, right_wing_outboard_lift_loss, outboard_from, input_delay_s
 //! ```
@@ -81,6 +85,9 @@ pub struct Scenario {
     /// Faults of the flown aircraft (none when absent).
     #[serde(default)]
     pub fault: FaultSection,
+    /// The MAVLink bridge (closed loop).
+    #[serde(default)]
+    pub bridge: schemas::config::BridgeConfig,
 }
 
 /// `[fault]`: failures of the aircraft the plant flies, applied when the scenario is prepared
@@ -240,7 +247,8 @@ pub struct IntegratorSection {
     pub kind: IntegratorKind,
     /// Coupling rate: the rate at which controls are sampled (and the multi-rate macro step), Hz.
     pub coupling_rate_hz: f64,
-    /// Elastic sub-steps per macro step (multirate).
+    /// Elastic sub-steps per macro step (multirate), at least: the integrator raises it until
+    /// the stiffest mode turns by at most 1 rad per sub-step (`integrate::MAX_SUBSTEP_TURN_RAD`).
     pub elastic_substeps: usize,
     /// RK4 step, s (must divide the macro step).
     pub rk4_step_s: f64,
@@ -484,6 +492,7 @@ impl Scenario {
         };
         self.plant.validate().map_err(err)?;
         self.controller.validate().map_err(err)?;
+        self.bridge.validate().map_err(err)?;
         if self.setpoint.len() + 1 > schemas::wire::MAX_SETPOINTS {
             return Err(ScenarioError {
                 source: source.into(),

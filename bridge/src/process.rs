@@ -1,0 +1,443 @@
+//! The bridge process `gtm-bridge`: MAVLink 2 over UDP on one side, iceoryx2 on the other.
+//!
+//! Every loop it sleeps 2 ms (it does not listen on the plant's state event: a kHz wake-up
+//! and one more notification per plant step would cost the real-time loop more than a
+//! telemetry stream of at most a few hundred hertz needs), takes the new state samples
+//! (each checked; a bad one is counted and dropped), sends the telemetry that is due in
+//! simulation time, reads every datagram waiting on its socket, acts on the commands, and
+//! sends the heartbeat when it is due in wall-clock time. It runs until SIGINT or SIGTERM,
+//! then writes its summary.
+//!
+//! Exit codes: 0 stopped by a signal, 1 an error, 2 bad arguments.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use mavlink::dialects::common::{MavMessage, MavResult};
+use mavlink::Message;
+use plant::process::{command_ranges, load_flight};
+use schemas::config::{BridgeConfig, Law};
+use schemas::monotonic_ns;
+use schemas::services::{self, IpcError};
+use schemas::wire::{PlantState, PlantStatus};
+
+use crate::commands::{Outcome, SetpointWriter};
+use crate::frames::{encode, Defects, FrameReader, Inbound};
+use crate::telemetry::{self, FlightStatus};
+
+/// How long to sleep per loop (the state subscriber's buffer holds 4 samples: 4 ms at 1 kHz).
+const WAIT: Duration = Duration::from_millis(2);
+/// The plant counts as gone after this long without a state sample.
+const PLANT_SILENCE: Duration = Duration::from_secs(2);
+
+/// The GTM's MAVLink bridge: telemetry to a ground station, its commands to the controller.
+#[derive(Debug, Parser)]
+#[command(name = "gtm-bridge", version)]
+pub struct BridgeArgs {
+    /// Flight scenario (TOML) whose `[bridge]` section configures the bridge (and whose
+    /// `[plant.limits]` scale throttle and servos); the built-in flight when absent.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// iceoryx2 domain (the plant's).
+    #[arg(long, default_value = "gtm")]
+    pub prefix: String,
+    /// Ground station address for telemetry, ip:port (the scenario's `bridge.gcs` when absent).
+    #[arg(long)]
+    pub gcs: Option<String>,
+    /// The bridge's own UDP address, ip:port (the scenario's `bridge.bind` when absent;
+    /// loopback unless told otherwise).
+    #[arg(long)]
+    pub bind: Option<String>,
+    /// MAVLink system id (the scenario's `bridge.system_id` when absent).
+    #[arg(long)]
+    pub system_id: Option<u8>,
+    /// A file holding the 64-hex-digit MAVLink 2 signing key (instead of `bridge.signing_key`).
+    #[arg(long, value_name = "FILE")]
+    pub signing_key_file: Option<PathBuf>,
+    /// Directory for bridge_summary.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No messages on stderr but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Why the bridge stopped with an error.
+#[derive(Debug)]
+pub enum BridgeError {
+    /// Configuration.
+    Setup(String),
+    /// Shared memory.
+    Ipc(IpcError),
+    /// The socket.
+    Socket(String),
+}
+
+impl fmt::Display for BridgeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Setup(e) | Self::Socket(e) => write!(f, "{e}"),
+            Self::Ipc(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for BridgeError {}
+
+impl From<IpcError> for BridgeError {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+/// Parses the arguments and runs the bridge.
+pub fn main() -> ExitCode {
+    plant::cli::process_main::<BridgeArgs, _>("gtm-bridge", run)
+}
+
+/// The configuration in force: the scenario's `[bridge]` with the command line's overrides.
+pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]), BridgeError> {
+    let (scenario, _, _) =
+        load_flight(args.scenario.as_deref()).map_err(|e| BridgeError::Setup(e.to_string()))?;
+    let mut config = scenario.bridge.clone();
+    if let Some(g) = &args.gcs {
+        config.gcs = g.clone();
+    }
+    if let Some(b) = &args.bind {
+        config.bind = b.clone();
+    }
+    if let Some(id) = args.system_id {
+        config.system_id = id;
+    }
+    if let Some(path) = &args.signing_key_file {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| BridgeError::Setup(format!("{}: {e}", path.display())))?;
+        config.signing_key = Some(text.trim().to_string());
+    }
+    config.validate().map_err(|e| BridgeError::Setup(format!("bridge configuration: {e}")))?;
+    Ok((config, command_ranges(&scenario.plant)))
+}
+
+/// Runs the bridge until SIGINT or SIGTERM.
+pub fn run(args: &BridgeArgs) -> Result<(), BridgeError> {
+    let (config, ranges) = configuration(args)?;
+    let key = config
+        .signing_key
+        .as_deref()
+        .map(schemas::config::signing_key)
+        .transpose()
+        .map_err(BridgeError::Setup)?;
+    let parse = |field: &str, a: &str| {
+        a.parse::<SocketAddr>().map_err(|e| BridgeError::Setup(format!("bridge.{field} '{a}': {e}")))
+    };
+    let (gcs, bind) = (parse("gcs", &config.gcs)?, parse("bind", &config.bind)?);
+    let socket = UdpSocket::bind(bind).map_err(|e| BridgeError::Socket(format!("bind {bind}: {e}")))?;
+    socket.set_nonblocking(true).map_err(|e| BridgeError::Socket(format!("{bind}: {e}")))?;
+    let local = socket.local_addr().map_err(|e| BridgeError::Socket(e.to_string()))?;
+    if !args.quiet {
+        eprintln!(
+            "gtm-bridge: MAVLink 2 on udp {local}, telemetry to {gcs}, system {}{}, iceoryx2 domain '{}'",
+            config.system_id,
+            if key.is_some() { ", signed" } else { "" },
+            args.prefix
+        );
+    }
+    let mut bridge = Bridge::new(&args.prefix, config, ranges, key, socket, gcs)?;
+    bridge.fly()?;
+    if let Some(dir) = &args.out {
+        let path = dir.join("bridge_summary.json");
+        let text = serde_json::to_string_pretty(&bridge.summary(local)).unwrap_or_default() + "\n";
+        std::fs::write(&path, text).map_err(|e| BridgeError::Setup(format!("{}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+/// A telemetry stream decimated from the state samples by simulation time.
+#[derive(Clone, Copy, Debug)]
+struct Stream {
+    rate_hz: f64,
+    /// The index (⌊t · rate⌋) of the next sample to send.
+    next: i64,
+}
+
+impl Stream {
+    /// Whether a sample at `t` is due (and if so, marks it sent).
+    fn due(&mut self, t: f64) -> bool {
+        if self.rate_hz <= 0.0 {
+            return false;
+        }
+        let index = (t * self.rate_hz + 1e-9).floor() as i64;
+        if index >= self.next {
+            self.next = index + 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// What the bridge counts.
+#[derive(Debug, Default)]
+struct Counters {
+    sent: BTreeMap<&'static str, u64>,
+    send_errors: u64,
+    received: BTreeMap<&'static str, u64>,
+    acks: BTreeMap<String, u64>,
+    refused: BTreeMap<&'static str, u64>,
+    profiles: u64,
+    states: u64,
+    bad_states: u64,
+    datagrams: u64,
+    defects: Defects,
+}
+
+struct Bridge {
+    config: BridgeConfig,
+    ranges: [[f64; 2]; 4],
+    socket: UdpSocket,
+    gcs: SocketAddr,
+    reader: FrameReader,
+    writer: SetpointWriter,
+    states: services::Receiver<PlantState>,
+    plant_status: services::Receiver<PlantStatus>,
+    controller_status: services::Receiver<schemas::wire::ControllerStatus>,
+    reference_in: services::Receiver<schemas::wire::ReferenceProfile>,
+    reference_out: services::Sender<schemas::wire::ReferenceProfile>,
+    streams: [Stream; 6],
+    status: FlightStatus,
+    laws: BTreeMap<u32, u32>,
+    authority: u32,
+    last_state: Option<(Instant, f64)>,
+    sequence: u8,
+    frame: Vec<u8>,
+    named: Vec<MavMessage>,
+    counters: Counters,
+}
+
+impl Bridge {
+    fn new(
+        prefix: &str,
+        config: BridgeConfig,
+        ranges: [[f64; 2]; 4],
+        key: Option<[u8; 32]>,
+        socket: UdpSocket,
+        gcs: SocketAddr,
+    ) -> Result<Self, BridgeError> {
+        let node = services::node(prefix, "gtm-bridge")?;
+        let streams = config.rates.streams().map(|(_, rate_hz)| Stream { rate_hz, next: 0 });
+        Ok(Self {
+            writer: SetpointWriter::new(&config),
+            reader: FrameReader::new(key),
+            states: services::plant_state_receiver(&node, false)?,
+            plant_status: services::plant_status_receiver(&node)?,
+            controller_status: services::controller_status_receiver(&node)?,
+            reference_in: services::reference_receiver(&node)?,
+            reference_out: services::reference_sender(&node)?,
+            config,
+            ranges,
+            socket,
+            gcs,
+            streams,
+            status: FlightStatus::default(),
+            laws: BTreeMap::new(),
+            authority: 0,
+            last_state: None,
+            sequence: 0,
+            frame: Vec::with_capacity(mavlink::consts::MAX_FRAME_SIZE),
+            named: Vec::new(),
+            counters: Counters::default(),
+        })
+    }
+
+    fn fly(&mut self) -> Result<(), BridgeError> {
+        let period = Duration::from_secs_f64(1.0 / self.config.rates.heartbeat_hz);
+        let mut next_heartbeat = Instant::now();
+        let mut datagram = [0u8; 65_536];
+        while !services::termination_requested() {
+            self.states.wait(WAIT)?;
+            self.take_states()?;
+            self.take_status()?;
+            self.read_socket(&mut datagram)?;
+            if Instant::now() >= next_heartbeat {
+                self.status.plant_alive = self.last_state.is_some_and(|(at, _)| at.elapsed() < PLANT_SILENCE);
+                self.send(&telemetry::heartbeat(&self.status), self.gcs);
+                next_heartbeat += period;
+                if next_heartbeat < Instant::now() {
+                    next_heartbeat = Instant::now() + period;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The new state samples: checked, then the telemetry that is due.
+    fn take_states(&mut self) -> Result<(), BridgeError> {
+        self.states.refresh();
+        while let Some(s) = self.states.try_receive()? {
+            if s.check().is_err() {
+                self.counters.bad_states += 1;
+                continue;
+            }
+            let t = s.header.sim_time_s;
+            if self.last_state.is_some_and(|(_, last)| t < last) {
+                // A new plant: its time starts again.
+                for stream in &mut self.streams {
+                    stream.next = 0;
+                }
+            }
+            self.counters.states += 1;
+            self.last_state = Some((Instant::now(), t));
+            self.status.plant_alive = true;
+            self.status.flags = s.flags;
+            self.authority = s.authority_controller;
+            self.writer.observe_state(&s);
+            self.send_telemetry(&s, t);
+        }
+        Ok(())
+    }
+
+    fn send_telemetry(&mut self, s: &PlantState, t: f64) {
+        let gcs = self.gcs;
+        if self.streams[0].due(t) {
+            self.status.law = self.laws.get(&self.authority).copied();
+            self.status.link_errors = self.counters.defects.total();
+            self.status.link_frames = self.counters.received.values().sum();
+            self.send(&telemetry::sys_status(&self.status), gcs);
+        }
+        if self.streams[1].due(t) {
+            self.send(&telemetry::attitude(s), gcs);
+        }
+        if self.streams[2].due(t) {
+            self.send(&telemetry::global_position(s, &self.config.home), gcs);
+        }
+        if self.streams[3].due(t) {
+            self.send(&telemetry::vfr_hud(s, &self.ranges), gcs);
+        }
+        if self.streams[4].due(t) {
+            self.send(&telemetry::servo_output(s, &self.ranges), gcs);
+        }
+        if self.streams[5].due(t) {
+            let mut named = std::mem::take(&mut self.named);
+            telemetry::named_values(s, &self.config, &mut named);
+            for m in &named {
+                self.send(m, gcs);
+            }
+            self.named = named;
+        }
+    }
+
+    /// The plant's and the controllers' status, and the profiles on the reference service.
+    fn take_status(&mut self) -> Result<(), BridgeError> {
+        self.plant_status.refresh();
+        while let Some(p) = self.plant_status.try_receive()? {
+            self.status.rejected_commands = p.rejected.iter().sum();
+            self.status.failsafe_episodes = p.failsafe_episodes;
+        }
+        self.controller_status.refresh();
+        while let Some(c) = self.controller_status.try_receive()? {
+            if Law::ALL.iter().any(|l| l.code() == c.law) {
+                self.laws.insert(c.controller_id, c.law);
+            }
+        }
+        self.reference_in.refresh();
+        while let Some(p) = self.reference_in.try_receive()? {
+            if p.check().is_ok() {
+                self.writer.observe_profile(&p);
+            }
+        }
+        Ok(())
+    }
+
+    /// Every datagram waiting on the socket.
+    fn read_socket(&mut self, datagram: &mut [u8]) -> Result<(), BridgeError> {
+        loop {
+            let (len, from) = match self.socket.recv_from(datagram) {
+                Ok(r) => r,
+                Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+                // ICMP port unreachable for an earlier send, and the like: not fatal.
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset | ErrorKind::Interrupted
+                    ) =>
+                {
+                    continue
+                }
+                Err(e) => return Err(BridgeError::Socket(format!("receive: {e}"))),
+            };
+            self.counters.datagrams += 1;
+            let mut inbound = Vec::new();
+            self.reader.scan(&datagram[..len], &mut self.counters.defects, |m| inbound.push(m));
+            for m in inbound {
+                self.act(m, from)?;
+            }
+        }
+    }
+
+    fn act(&mut self, m: Inbound, from: SocketAddr) -> Result<(), BridgeError> {
+        *self.counters.received.entry(m.message.message_name()).or_default() += 1;
+        match self.writer.handle(&m.message, monotonic_ns()) {
+            Outcome::Profile(profile, ack) => {
+                self.reference_out.send(&profile)?;
+                self.counters.profiles += 1;
+                if let Some(ack) = ack {
+                    self.acknowledge(&ack, from);
+                }
+            }
+            Outcome::Ack(ack) => self.acknowledge(&ack, from),
+            Outcome::Refused(why) => *self.counters.refused.entry(why).or_default() += 1,
+            Outcome::Ignored => {}
+        }
+        Ok(())
+    }
+
+    fn acknowledge(&mut self, ack: &MavMessage, to: SocketAddr) {
+        if let MavMessage::COMMAND_ACK(a) = ack {
+            let name = format!("{:?}", a.result);
+            *self.counters.acks.entry(name.trim_start_matches("MAV_RESULT_").to_lowercase()).or_default() +=
+                1;
+            if a.result != MavResult::MAV_RESULT_ACCEPTED && a.result != MavResult::MAV_RESULT_UNSUPPORTED {
+                *self.counters.refused.entry("command_long").or_default() += 1;
+            }
+        }
+        self.send(ack, to);
+    }
+
+    fn send(&mut self, message: &MavMessage, to: SocketAddr) {
+        encode(message, self.config.system_id, self.sequence, self.reader.signing(), &mut self.frame);
+        self.sequence = self.sequence.wrapping_add(1);
+        match self.socket.send_to(&self.frame, to) {
+            Ok(_) => *self.counters.sent.entry(message.message_name()).or_default() += 1,
+            Err(_) => self.counters.send_errors += 1,
+        }
+    }
+
+    fn summary(&self, local: SocketAddr) -> serde_json::Value {
+        let c = &self.counters;
+        let defects: serde_json::Map<String, serde_json::Value> =
+            c.defects.counts().map(|(k, n)| (k.to_string(), n.into())).collect();
+        serde_json::json!({
+            "local": local.to_string(),
+            "gcs": self.gcs.to_string(),
+            "system_id": self.config.system_id,
+            "signed": self.reader.signing().is_some(),
+            "states": c.states,
+            "bad_states": c.bad_states,
+            "sent": c.sent,
+            "send_errors": c.send_errors,
+            "datagrams": c.datagrams,
+            "received": c.received,
+            "defects": defects,
+            "defects_total": c.defects.total(),
+            "acks": c.acks,
+            "refused": c.refused,
+            "profiles_published": c.profiles,
+        })
+    }
+}
