@@ -12,6 +12,7 @@ pub mod atmosphere;
 pub mod cli;
 pub mod data;
 pub mod dynamics;
+pub mod fmi;
 pub mod frames;
 pub mod integrate;
 pub mod linalg;

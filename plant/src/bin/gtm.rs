@@ -148,6 +148,16 @@ enum Command {
         #[arg(long, value_name = "IP:PORT")]
         gcs: Option<String>,
     },
+    /// Pack the plant as an FMI 2.0 co-simulation FMU (modelDescription.xml, the gtm_fmu
+    /// shared library, the notional GTM data set).
+    Fmu {
+        /// The FMU file to write.
+        #[arg(long, default_value = "gtm.fmu")]
+        out: PathBuf,
+        /// The shared library to pack; libgtm_fmu.so beside gtm when absent.
+        #[arg(long, value_name = "FILE.so")]
+        library: Option<PathBuf>,
+    },
     /// Fly every scenario of a directory with each law (lockstep, through the processes) and
     /// compare: tables, plots and the time-delay margins of MRAC and OCM.
     Compare {
@@ -223,6 +233,7 @@ fn main() -> ExitCode {
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
+        Command::Fmu { out, library } => plant::cli::fmu::run_fmu(&out, library.as_deref()),
         Command::Swap { prefix, law, scenario, out, timeout } => {
             run_swap(&SwapArgs { prefix, law, scenario, out, timeout_s: timeout })
         }

@@ -4,6 +4,7 @@
 pub mod compare;
 pub mod flight;
 pub mod fly;
+pub mod fmu;
 pub mod linearize;
 pub mod modes;
 pub mod npy;
@@ -12,6 +13,7 @@ pub mod report;
 pub mod sim;
 pub mod swap;
 pub mod trim;
+pub mod zip;
 
 use std::fmt;
 use std::process::ExitCode;

@@ -452,7 +452,8 @@ pub fn log_columns(model: &Model) -> Vec<String> {
     c
 }
 
-fn log_row(
+/// One row of the log ([`log_columns`]) at state `x` with controls `u` at time `t`.
+pub fn log_row(
     model: &Model,
     x: &DVector<f64>,
     u: &Controls,

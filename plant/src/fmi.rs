@@ -1,0 +1,375 @@
+//! The plant as an FMI 2.0 co-simulation FMU: its variables and `modelDescription.xml`.
+//!
+//! One table, [`variables`], gives every variable its value reference, causality,
+//! variability, type, start value, unit and description; the FMU's shared library
+//! (`bridge/fmu`) and `gtm fmu`, which writes the XML and packs the archive, both read it, so
+//! the two cannot disagree. The GUID is a hash of the XML without it.
+//!
+//! - Parameters (fixed, set before initialization ends): `trim_mach`, `trim_altitude_m` (the
+//!   trim point), `n` (shape functions per displacement), `reduced_modes` (0: the full model),
+//!   `coupling_rate_hz` and `elastic_substeps` (the multi-rate integrator), `data_file` (a
+//!   data set; empty: the notional GTM in the FMU's resources).
+//! - Calculated parameters: the trim controls, pitch attitude and airspeed.
+//! - Inputs: the four controls as increments on their trim values, held over each
+//!   communication step (zero: the trim).
+//! - Outputs: the columns of the plant's log (`sim::log_columns`) but time: position,
+//!   attitude, velocities, rates, air data, load factor, the applied controls, tip deflections
+//!   and root bending moments of the notional GTM's six beams, and the first eight elastic
+//!   modal amplitudes. A data set with other beams, or a model with fewer modes, leaves the
+//!   outputs it lacks at zero.
+
+use std::fmt::Write as _;
+
+use crate::dynamics::Controls;
+
+/// The FMU's model identifier: the shared library's base name.
+pub const MODEL_IDENTIFIER: &str = "gtm_fmu";
+
+/// The beams of the notional GTM, in the model's sensor order (a test checks it).
+pub const GTM_BEAMS: [&str; 6] =
+    ["fuselage", "right_wing", "left_wing", "right_stabilizer", "left_stabilizer", "vertical_stabilizer"];
+
+/// Elastic modal amplitudes among the outputs.
+pub const OUTPUT_MODES: usize = 8;
+
+/// The state and derived columns of the log, after time.
+const STATE_OUTPUTS: [(&str, &str); 17] = [
+    ("X_m", "North position of the body origin"),
+    ("Y_m", "East position of the body origin"),
+    ("altitude_m", "Altitude of the body origin (-Z), ISA"),
+    ("phi_rad", "Bank angle"),
+    ("theta_rad", "Pitch attitude"),
+    ("psi_rad", "Heading"),
+    ("u_m_s", "Body-axis velocity u of the body origin"),
+    ("v_m_s", "Body-axis velocity v of the body origin"),
+    ("w_m_s", "Body-axis velocity w of the body origin"),
+    ("p_rad_s", "Roll rate"),
+    ("q_rad_s", "Pitch rate"),
+    ("r_rad_s", "Yaw rate"),
+    ("alpha_rad", "Angle of attack"),
+    ("beta_rad", "Sideslip angle"),
+    ("airspeed_m_s", "True airspeed at the body origin"),
+    ("mach", "Mach number"),
+    ("load_factor", "Load factor n_z"),
+];
+
+/// FMI base type of a variable.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Start {
+    /// fmi2Real.
+    Real(f64),
+    /// fmi2Integer.
+    Integer(i32),
+    /// fmi2String.
+    String(&'static str),
+    /// A Real without a start value (calculated).
+    RealCalculated,
+}
+
+/// Who sets a variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    /// A fixed parameter, set before initialization ends.
+    Parameter,
+    /// Computed at initialization from the parameters.
+    CalculatedParameter,
+    /// Set by the importer before each step.
+    Input,
+    /// Computed by the FMU.
+    Output,
+}
+
+impl Causality {
+    fn xml(self) -> &'static str {
+        match self {
+            Self::Parameter => r#"causality="parameter" variability="fixed" initial="exact""#,
+            Self::CalculatedParameter => {
+                r#"causality="calculatedParameter" variability="fixed" initial="calculated""#
+            }
+            Self::Input => r#"causality="input" variability="continuous""#,
+            Self::Output => r#"causality="output" variability="continuous" initial="calculated""#,
+        }
+    }
+}
+
+/// One scalar variable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Variable {
+    /// Name.
+    pub name: String,
+    /// Value reference (unique per type).
+    pub value_reference: u32,
+    /// Causality.
+    pub causality: Causality,
+    /// Type and start value.
+    pub start: Start,
+    /// Unit (empty: dimensionless).
+    pub unit: &'static str,
+    /// Description.
+    pub description: String,
+}
+
+/// Value references of the parameters.
+pub mod vr {
+    /// `trim_mach` (Real).
+    pub const MACH: u32 = 0;
+    /// `trim_altitude_m` (Real).
+    pub const ALTITUDE: u32 = 1;
+    /// `coupling_rate_hz` (Real).
+    pub const COUPLING_RATE: u32 = 2;
+    /// `n` (Integer).
+    pub const N: u32 = 3;
+    /// `reduced_modes` (Integer).
+    pub const REDUCED_MODES: u32 = 4;
+    /// `elastic_substeps` (Integer).
+    pub const ELASTIC_SUBSTEPS: u32 = 5;
+    /// `data_file` (String).
+    pub const DATA_FILE: u32 = 6;
+    /// The trim values (Real, calculated parameters), from here: thrust, aileron, elevator,
+    /// rudder, pitch attitude, airspeed.
+    pub const TRIM: u32 = 10;
+    /// The four control inputs (Real), from here.
+    pub const INPUTS: u32 = 20;
+    /// The outputs (Real), from here, in [`super::output_names`] order.
+    pub const OUTPUTS: u32 = 100;
+}
+
+/// The unit of a log column from its suffix.
+fn unit_of(name: &str) -> &'static str {
+    for (suffix, unit) in
+        [("_rad_s", "rad/s"), ("_m_s", "m/s"), ("_rad", "rad"), ("_Nm", "N.m"), ("_N", "N"), ("_m", "m")]
+    {
+        if name.ends_with(suffix) {
+            return unit;
+        }
+    }
+    ""
+}
+
+/// The outputs' names, the log's columns after time for the notional GTM.
+pub fn output_names() -> Vec<String> {
+    let mut names: Vec<String> = STATE_OUTPUTS.iter().map(|(n, _)| n.to_string()).collect();
+    names.extend(Controls::NAMES.iter().map(|s| s.to_string()));
+    names.extend(GTM_BEAMS.iter().map(|b| format!("tip_deflection_{b}_m")));
+    names.extend(GTM_BEAMS.iter().map(|b| format!("root_bending_moment_{b}_Nm")));
+    names.extend((0..OUTPUT_MODES).map(|k| format!("mode{}_amplitude", k + 7)));
+    names
+}
+
+fn output_description(name: &str) -> String {
+    if let Some((_, d)) = STATE_OUTPUTS.iter().find(|(n, _)| *n == name) {
+        return d.to_string();
+    }
+    if Controls::NAMES.contains(&name) {
+        return format!("Applied control {} (trim plus input)", name.rsplit_once('_').map_or(name, |p| p.0));
+    }
+    if let Some(beam) = name.strip_prefix("tip_deflection_").and_then(|b| b.strip_suffix("_m")) {
+        return format!("Tip deflection of the {} along its own z axis", beam.replace('_', " "));
+    }
+    if let Some(beam) = name.strip_prefix("root_bending_moment_").and_then(|b| b.strip_suffix("_Nm")) {
+        return format!("Root bending moment EI w''(0) of the {}", beam.replace('_', " "));
+    }
+    format!(
+        "Amplitude of elastic vacuum mode {} (M0-normalized)",
+        name.trim_start_matches("mode").trim_end_matches("_amplitude")
+    )
+}
+
+/// Every variable, in the order of `modelDescription.xml`.
+pub fn variables() -> Vec<Variable> {
+    let var = |name: &str, value_reference, causality, start, unit, description: &str| Variable {
+        name: name.to_string(),
+        value_reference,
+        causality,
+        start,
+        unit,
+        description: description.to_string(),
+    };
+    use Causality::*;
+    let mut v = vec![
+        var("trim_mach", vr::MACH, Parameter, Start::Real(0.8), "", "Trim Mach number"),
+        var("trim_altitude_m", vr::ALTITUDE, Parameter, Start::Real(9144.0), "m", "Trim altitude (ISA)"),
+        var(
+            "coupling_rate_hz",
+            vr::COUPLING_RATE,
+            Parameter,
+            Start::Real(1000.0),
+            "Hz",
+            "Macro-step rate of the multi-rate integrator; communication steps are multiples of its period",
+        ),
+        var("n", vr::N, Parameter, Start::Integer(5), "", "Shape functions per displacement (1 to 12)"),
+        var(
+            "reduced_modes",
+            vr::REDUCED_MODES,
+            Parameter,
+            Start::Integer(0),
+            "",
+            "Elastic vacuum modes of the reduced model (0: the full model)",
+        ),
+        var(
+            "elastic_substeps",
+            vr::ELASTIC_SUBSTEPS,
+            Parameter,
+            Start::Integer(4),
+            "",
+            "Elastic sub-steps per macro step, at least (raised until the stiffest mode turns by 1 rad at most)",
+        ),
+        var(
+            "data_file",
+            vr::DATA_FILE,
+            Parameter,
+            Start::String(""),
+            "",
+            "Aircraft data set (JSON); empty: the notional GTM in the FMU's resources",
+        ),
+    ];
+    let trims = [
+        ("trim_thrust_N", "N", "Trim thrust"),
+        ("trim_aileron_rad", "rad", "Trim aileron"),
+        ("trim_elevator_rad", "rad", "Trim elevator"),
+        ("trim_rudder_rad", "rad", "Trim rudder"),
+        ("trim_theta_rad", "rad", "Trim pitch attitude"),
+        ("trim_airspeed_m_s", "m/s", "Trim airspeed"),
+    ];
+    for (k, (name, unit, d)) in trims.iter().enumerate() {
+        v.push(var(name, vr::TRIM + k as u32, CalculatedParameter, Start::RealCalculated, unit, d));
+    }
+    for (k, control) in Controls::NAMES.iter().enumerate() {
+        let d = format!("Control increment on the trim value, held over each communication step ({control})");
+        v.push(var(
+            &format!("delta_{control}"),
+            vr::INPUTS + k as u32,
+            Input,
+            Start::Real(0.0),
+            unit_of(control),
+            &d,
+        ));
+    }
+    for (k, name) in output_names().iter().enumerate() {
+        let d = output_description(name);
+        v.push(var(name, vr::OUTPUTS + k as u32, Output, Start::RealCalculated, unit_of(name), &d));
+    }
+    v
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// The units used, as FMI unit definitions (SI base-unit exponents).
+const UNITS: [(&str, &str); 7] = [
+    ("m", r#"m="1""#),
+    ("rad", r#"rad="1""#),
+    ("m/s", r#"m="1" s="-1""#),
+    ("rad/s", r#"rad="1" s="-1""#),
+    ("N", r#"kg="1" m="1" s="-2""#),
+    ("N.m", r#"kg="1" m="2" s="-2""#),
+    ("Hz", r#"s="-1""#),
+];
+
+/// `modelDescription.xml` with `guid`.
+fn description_with(guid: &str, version: &str) -> String {
+    let vars = variables();
+    let mut x = String::new();
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="gtm_flexible" guid="{guid}" description="NASA Generic Transport Model as a flexible aircraft (Tuzcu and Nguyen, AIAA 2010-2622): six elastic beams, quasi-steady strip aerodynamics, multi-rate integration" generationTool="gtm {version}" variableNamingConvention="flat" numberOfEventIndicators="0">"#
+    );
+    let _ = writeln!(
+        x,
+        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="false" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
+    );
+    let _ = writeln!(x, "  <UnitDefinitions>");
+    for (name, base) in UNITS {
+        let _ = writeln!(x, r#"    <Unit name="{name}"><BaseUnit {base}/></Unit>"#);
+    }
+    let _ = writeln!(x, "  </UnitDefinitions>");
+    let _ = writeln!(x, r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="0.001"/>"#);
+    let _ = writeln!(x, "  <ModelVariables>");
+    for v in &vars {
+        let unit = if v.unit.is_empty() { String::new() } else { format!(r#" unit="{}""#, escape(v.unit)) };
+        let element = match &v.start {
+            Start::Real(s) => format!(r#"<Real start="{s:?}"{unit}/>"#),
+            Start::RealCalculated => format!(r#"<Real{unit}/>"#),
+            Start::Integer(s) => format!(r#"<Integer start="{s}"/>"#),
+            Start::String(s) => format!(r#"<String start="{}"/>"#, escape(s)),
+        };
+        let _ = writeln!(
+            x,
+            r#"    <ScalarVariable name="{}" valueReference="{}" {} description="{}">{element}</ScalarVariable>"#,
+            escape(&v.name),
+            v.value_reference,
+            v.causality.xml(),
+            escape(&v.description)
+        );
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    let index = |c: Causality| {
+        vars.iter().enumerate().filter(move |(_, v)| v.causality == c).map(|(k, _)| k + 1).collect::<Vec<_>>()
+    };
+    let _ = writeln!(x, "    <Outputs>");
+    for k in index(Causality::Output) {
+        let _ = writeln!(x, r#"      <Unknown index="{k}"/>"#);
+    }
+    let _ = writeln!(x, "    </Outputs>");
+    let _ = writeln!(x, "    <InitialUnknowns>");
+    let mut initial = index(Causality::CalculatedParameter);
+    initial.extend(index(Causality::Output));
+    for k in initial {
+        let _ = writeln!(x, r#"      <Unknown index="{k}"/>"#);
+    }
+    let _ = writeln!(x, "    </InitialUnknowns>");
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    x
+}
+
+/// The GUID: an FNV-1a hash (128 bits, as two 64-bit halves) of the description without it.
+pub fn guid() -> String {
+    let text = description_with("", env!("CARGO_PKG_VERSION"));
+    let hash =
+        |seed: u64| text.bytes().fold(seed, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3));
+    let (a, b) = (hash(0xcbf2_9ce4_8422_2325), hash(0x6c62_272e_07bb_0142));
+    format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    )
+}
+
+/// `modelDescription.xml`.
+pub fn model_description() -> String {
+    description_with(&guid(), env!("CARGO_PKG_VERSION"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_outputs_are_the_logs_columns_for_the_notional_gtm() {
+        let model =
+            crate::Model::build(crate::sample::gtm().unwrap(), crate::ModelOptions::with_n(5)).unwrap();
+        let columns = crate::sim::log_columns(&model);
+        assert_eq!(columns[1..], output_names()[..], "the FMU's outputs drifted from the log's columns");
+    }
+
+    #[test]
+    fn value_references_are_unique_and_the_guid_is_stable() {
+        let vars = variables();
+        let mut refs: Vec<(u32, bool)> = vars
+            .iter()
+            .map(|v| (v.value_reference, matches!(v.start, Start::Integer(_) | Start::String(_))))
+            .collect();
+        refs.sort_unstable();
+        refs.dedup();
+        assert_eq!(refs.len(), vars.len());
+        assert_eq!(guid(), guid());
+        assert!(model_description().contains(&guid()));
+    }
+}

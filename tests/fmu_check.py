@@ -1,0 +1,215 @@
+#!/usr/bin/env python3
+"""A third-party FMI importer (FMPy) against the GTM FMU, for tests/fmu.rs.
+
+  fmu_check.py validate FMU OUT.json
+  fmu_check.py doublet FMU REFERENCE_LOG.csv OUT.json
+
+`doublet` drives the FMU through FMPy's FMU2Slave with the elevator doublet of the
+reference scenario (0.5 deg, from 1 s, 0.5 s up and 0.5 s down; the inputs are increments on
+trim, held over each communication step) at variable communication steps, and compares every
+output at every communication point with the row of the reference log at that time. It also
+runs two instances side by side, resets one and flies it again, and makes the calls the FMU
+must refuse. The figures go to OUT.json.
+"""
+import json
+import sys
+
+import numpy as np
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE)
+from fmpy import calloc, free
+from fmpy.validation import validate_fmu
+
+AMPLITUDE = 0.008726646
+START, DURATION = 1.0, 1.0
+H = 0.001
+STOP_MS = 3000
+PATTERN_MS = [1, 2, 3, 5, 4]
+EDGES_MS = [1000, 1500, 2000]
+
+
+def doublet(t):
+    """The scenario's doublet, with the same floating-point operations as plant::sim::inputs."""
+    s = t - START
+    if s < 0.0 or not s < DURATION:
+        return 0.0
+    return AMPLITUDE if s < 0.5 * DURATION else -AMPLITUDE
+
+
+class Fmu:
+    def __init__(self, path):
+        self.md = read_model_description(path)
+        self.dir = extract(path)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
+        self.out_vr = [self.vr[n] for n in self.outputs]
+
+    def instance(self, name, messages):
+        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                          modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+
+        def logger(env, instance, status, category, message):
+            messages.append(message.decode(errors="replace"))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        slave._keep = (logger, callbacks)
+        slave.instantiate(callbacks=callbacks)
+        return slave
+
+    def initialize(self, slave):
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+
+
+def steps():
+    """(t_ms, h_ms): variable steps of the pattern, cut at the doublet's edges."""
+    t, k = 0, 0
+    while t < STOP_MS:
+        h = min(PATTERN_MS[k % len(PATTERN_MS)], STOP_MS - t)
+        for edge in EDGES_MS:
+            if t < edge < t + h:
+                h = edge - t
+        yield t, h
+        t += h
+        k += 1
+
+
+def fly(fmu, slave, elevator=True, until_ms=STOP_MS, each=None):
+    """Drives one instance; returns {t_ms: outputs}."""
+    rows = {}
+    for t_ms, h_ms in steps():
+        if t_ms >= until_ms:
+            break
+        t = t_ms * H
+        slave.setReal([fmu.vr["delta_elevator_rad"]], [doublet(t) if elevator else 0.0])
+        rows[t_ms] = slave.getReal(fmu.out_vr)
+        if each:
+            each(t_ms)
+        slave.doStep(currentCommunicationPoint=t, communicationStepSize=h_ms * H)
+    return rows
+
+
+def compare(fmu, rows, log):
+    """Largest difference of each output from the log, relative to the output's peak."""
+    columns = log.dtype.names
+    worst, worst_name, compared = 0.0, None, 0
+    for k, name in enumerate(fmu.outputs):
+        if name not in columns:
+            continue
+        compared += 1
+        ref = log[name]
+        scale = max(np.max(np.abs(ref)), 1e-300)
+        for t_ms, values in rows.items():
+            d = abs(values[k] - ref[t_ms]) / scale
+            if not d <= worst:
+                worst, worst_name = d, name
+    return worst, worst_name, compared
+
+
+def expect_error(call, messages, needle):
+    before = len(messages)
+    try:
+        call()
+    except FMICallException:
+        logged = messages[before:]
+        return {"refused": True, "logged": any(needle in m for m in logged), "messages": logged}
+    return {"refused": False, "logged": False, "messages": messages[before:]}
+
+
+def doublet_mode(path, reference, out):
+    fmu = Fmu(path)
+    log = np.genfromtxt(reference, delimiter=",", names=True)
+    assert np.allclose(log["time_s"][:STOP_MS], np.arange(STOP_MS) * H), "the reference log is not at 1 kHz"
+    result = {"outputs": len(fmu.outputs)}
+    messages = []
+    # One instance, variable steps.
+    a = fmu.instance("a", messages)
+    fmu.initialize(a)
+    rows = fly(fmu, a)
+    result["single"], result["single_worst_output"], result["compared_outputs"] = compare(fmu, rows, log)
+    result["communication_points"] = len(rows)
+    # Reset, and the same flight's first second again.
+    a.reset()
+    fmu.initialize(a)
+    again = fly(fmu, a, until_ms=1200)
+    result["after_reset"] = compare(fmu, again, log)[0]
+    a.terminate()
+    a.freeInstance()
+    # Two instances side by side: b with the doublet, c at trim, stepped in turn.
+    b, c = fmu.instance("b", messages), fmu.instance("c", messages)
+    fmu.initialize(b)
+    fmu.initialize(c)
+    theta = fmu.outputs.index("theta_rad")
+    c_theta = []
+
+    def step_c(t_ms):
+        c.setReal([fmu.vr["delta_elevator_rad"]], [0.0])
+        c_theta.append(c.getReal(fmu.out_vr)[theta])
+        c.doStep(currentCommunicationPoint=t_ms * H, communicationStepSize=step_of[t_ms] * H)
+
+    step_of = dict(steps())
+    rows_b = fly(fmu, b, each=step_c)
+    result["side_by_side"] = compare(fmu, rows_b, log)[0]
+    result["trim_instance_theta_drift"] = float(max(abs(x - c_theta[0]) for x in c_theta))
+    result["trim_theta"] = c.getReal([fmu.vr["trim_theta_rad"]])[0]
+    for s in (b, c):
+        s.terminate()
+        s.freeInstance()
+    # Calls the FMU must refuse, each with a message through the logger.
+    errors = {}
+    d = fmu.instance("d", messages)
+    errors["step_before_initialization"] = expect_error(
+        lambda: d.doStep(currentCommunicationPoint=0.0, communicationStepSize=H), messages, "fmi2DoStep")
+    d.reset()
+    d.setInteger([fmu.vr["n"]], [0])
+    d.setupExperiment(startTime=0.0)
+    d.enterInitializationMode()
+    errors["bad_n"] = expect_error(d.exitInitializationMode, messages, "n")
+    d.reset()
+    errors["set_output"] = expect_error(lambda: d.setReal([fmu.vr["theta_rad"]], [1.0]), messages, "theta_rad")
+    d.reset()
+    d.setString([fmu.vr["data_file"]], ["/no/such/data.json"])
+    d.setupExperiment(startTime=0.0)
+    d.enterInitializationMode()
+    errors["missing_data_file"] = expect_error(d.exitInitializationMode, messages, "/no/such/data.json")
+    d.reset()
+    fmu.initialize(d)
+    errors["fractional_step"] = expect_error(
+        lambda: d.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.0015), messages, "macro steps")
+    d.reset()
+    fmu.initialize(d)
+    errors["parameter_after_initialization"] = expect_error(
+        lambda: d.setReal([fmu.vr["trim_mach"]], [0.7]), messages, "cannot be set")
+    d.reset()
+    fmu.initialize(d)
+    errors["nan_input"] = expect_error(
+        lambda: d.setReal([fmu.vr["delta_elevator_rad"]], [float("nan")]), messages, "finite")
+    d.freeInstance()
+    result["errors"] = errors
+    with open(out, "w") as f:
+        json.dump(result, f, indent=1)
+
+
+def main():
+    mode = sys.argv[1]
+    if mode == "validate":
+        problems = validate_fmu(sys.argv[2])
+        # FMPy's own driver, at its defaults but the step.
+        r = simulate_fmu(sys.argv[2], stop_time=0.5, step_size=H, output=["theta_rad", "load_factor"])
+        with open(sys.argv[3], "w") as f:
+            json.dump({"problems": problems, "rows": len(r), "finite": bool(np.all(np.isfinite(r["theta_rad"]))),
+                       "theta_start": float(r["theta_rad"][0]), "theta_end": float(r["theta_rad"][-1])}, f)
+    elif mode == "doublet":
+        doublet_mode(sys.argv[2], sys.argv[3], sys.argv[4])
+    else:
+        raise SystemExit(f"unknown mode {mode}")
+
+
+if __name__ == "__main__":
+    main()
