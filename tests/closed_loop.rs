@@ -185,10 +185,11 @@ fn gtm_fly_flies_a_scenario_with_setpoints_and_writes_its_summary_and_plots() {
     assert_eq!(number(&summary, &["plant", "steps"]), 3000.0);
     assert_eq!(number(&summary, &["plant", "missing_commands"]), 0.0);
     assert_eq!(number(&summary, &["controller", "profiles"]), 1.0, "the reference profile did not arrive");
-    // The MAVLink bridge ran beside the flight and saw its states.
+    // The MAVLink bridge ran beside the flight and sent its telemetry: ATTITUDE at 50 Hz of
+    // simulated time (it samples the stream, so in lockstep it sees only part of the states).
     assert!(
-        number(&summary, &["bridge", "states"]) > 2000.0,
-        "the bridge saw too few states: {}",
+        number(&summary, &["bridge", "sent", "ATTITUDE"]) >= 0.9 * 50.0 * 3.0,
+        "the bridge sent too little: {}",
         summary["bridge"]
     );
     // The pitch setpoint was tracked: within 0.5° of +1° above trim by the end.

@@ -266,6 +266,7 @@ impl Bridge {
             self.read_socket(&mut datagram)?;
             if Instant::now() >= next_heartbeat {
                 self.status.plant_alive = self.last_state.is_some_and(|(at, _)| at.elapsed() < PLANT_SILENCE);
+                self.status.law = self.laws.get(&self.authority).copied();
                 self.send(&telemetry::heartbeat(&self.status), self.gcs);
                 next_heartbeat += period;
                 if next_heartbeat < Instant::now() {
