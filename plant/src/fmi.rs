@@ -15,8 +15,9 @@
 //! - Outputs: the columns of the plant's log (`sim::log_columns`) but time: position,
 //!   attitude, velocities, rates, air data, load factor, the applied controls, tip deflections
 //!   and root bending moments of the notional GTM's six beams, and the first eight elastic
-//!   modal amplitudes. A data set with other beams, or a model with fewer modes, leaves the
-//!   outputs it lacks at zero.
+//!   modal amplitudes; then the rest of MODEL.md §7's outputs ([`EXTRA_OUTPUTS`]): the centre
+//!   of mass's position and velocity (NED) and the kinetic and strain energies. A data set
+//!   with other beams, or a model with fewer modes, leaves the outputs it lacks at zero.
 
 use std::fmt::Write as _;
 
@@ -51,6 +52,18 @@ const STATE_OUTPUTS: [(&str, &str); 17] = [
     ("airspeed_m_s", "True airspeed at the body origin"),
     ("mach", "Mach number"),
     ("load_factor", "Load factor n_z"),
+];
+
+/// The outputs beyond the log's columns (`dynamics::outputs`), after them.
+pub const EXTRA_OUTPUTS: [(&str, &str, &str); 8] = [
+    ("cg_north_m", "m", "North position of the centre of mass (deformed aircraft)"),
+    ("cg_east_m", "m", "East position of the centre of mass"),
+    ("cg_down_m", "m", "Down position of the centre of mass"),
+    ("cg_velocity_north_m_s", "m/s", "North velocity of the centre of mass"),
+    ("cg_velocity_east_m_s", "m/s", "East velocity of the centre of mass"),
+    ("cg_velocity_down_m_s", "m/s", "Down velocity of the centre of mass"),
+    ("kinetic_energy_J", "J", "Kinetic energy, rigid and elastic (V^T M V / 2)"),
+    ("strain_energy_J", "J", "Strain energy of the elastic deformation (q_e^T K q_e / 2)"),
 ];
 
 /// FMI base type of a variable.
@@ -146,18 +159,28 @@ fn unit_of(name: &str) -> &'static str {
     ""
 }
 
-/// The outputs' names, the log's columns after time for the notional GTM.
+/// The outputs' names: the log's columns after time for the notional GTM, then
+/// [`EXTRA_OUTPUTS`].
 pub fn output_names() -> Vec<String> {
     let mut names: Vec<String> = STATE_OUTPUTS.iter().map(|(n, _)| n.to_string()).collect();
     names.extend(Controls::NAMES.iter().map(|s| s.to_string()));
     names.extend(GTM_BEAMS.iter().map(|b| format!("tip_deflection_{b}_m")));
     names.extend(GTM_BEAMS.iter().map(|b| format!("root_bending_moment_{b}_Nm")));
     names.extend((0..OUTPUT_MODES).map(|k| format!("mode{}_amplitude", k + 7)));
+    names.extend(EXTRA_OUTPUTS.iter().map(|(n, _, _)| n.to_string()));
     names
+}
+
+/// The number of outputs that are log columns (the first ones).
+pub fn log_outputs() -> usize {
+    output_names().len() - EXTRA_OUTPUTS.len()
 }
 
 fn output_description(name: &str) -> String {
     if let Some((_, d)) = STATE_OUTPUTS.iter().find(|(n, _)| *n == name) {
+        return d.to_string();
+    }
+    if let Some((_, _, d)) = EXTRA_OUTPUTS.iter().find(|(n, _, _)| *n == name) {
         return d.to_string();
     }
     if Controls::NAMES.contains(&name) {
@@ -247,7 +270,8 @@ pub fn variables() -> Vec<Variable> {
     }
     for (k, name) in output_names().iter().enumerate() {
         let d = output_description(name);
-        v.push(var(name, vr::OUTPUTS + k as u32, Output, Start::RealCalculated, unit_of(name), &d));
+        let unit = EXTRA_OUTPUTS.iter().find(|(n, _, _)| n == name).map_or_else(|| unit_of(name), |e| e.1);
+        v.push(var(name, vr::OUTPUTS + k as u32, Output, Start::RealCalculated, unit, &d));
     }
     v
 }
@@ -257,7 +281,7 @@ fn escape(text: &str) -> String {
 }
 
 /// The units used, as FMI unit definitions (SI base-unit exponents).
-const UNITS: [(&str, &str); 7] = [
+const UNITS: [(&str, &str); 8] = [
     ("m", r#"m="1""#),
     ("rad", r#"rad="1""#),
     ("m/s", r#"m="1" s="-1""#),
@@ -265,6 +289,7 @@ const UNITS: [(&str, &str); 7] = [
     ("N", r#"kg="1" m="1" s="-2""#),
     ("N.m", r#"kg="1" m="2" s="-2""#),
     ("Hz", r#"s="-1""#),
+    ("J", r#"kg="1" m="2" s="-2""#),
 ];
 
 /// `modelDescription.xml` with `guid`.
@@ -356,7 +381,11 @@ mod tests {
         let model =
             crate::Model::build(crate::sample::gtm().unwrap(), crate::ModelOptions::with_n(5)).unwrap();
         let columns = crate::sim::log_columns(&model);
-        assert_eq!(columns[1..], output_names()[..], "the FMU's outputs drifted from the log's columns");
+        assert_eq!(
+            columns[1..],
+            output_names()[..log_outputs()],
+            "the FMU's outputs drifted from the log's columns"
+        );
     }
 
     #[test]

@@ -13,7 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{DMatrix, DVector};
-use plant::dynamics::{Controls, Environment, Scratch};
+use plant::dynamics::{outputs, Controls, Environment, Scratch};
 use plant::fmi::{self, vr};
 use plant::integrate::{Handoff, MultiRate, MultiRateOptions};
 use plant::modal::vacuum_modes;
@@ -491,6 +491,7 @@ impl Flight {
         let u = Instance::controls(&p.trim.controls, inputs);
         let t = start_time + self.steps as f64 * self.macro_step;
         let x: &DVector<f64> = self.integrator.state();
+        let fail = |e: plant::dynamics::DynamicsError| error(format!("outputs at {t} s: {e}"));
         let row = sim::log_row(&p.model, x, &u, &env, t, &self.projection, &mut self.scratch)
             .map_err(|e| error(format!("outputs at {t} s: {e}")))?;
         self.outputs.fill(0.0);
@@ -499,6 +500,19 @@ impl Flight {
                 self.outputs[*k] = *value;
             }
         }
+        let o = outputs(&p.model, x, &u, &env, t, &mut self.scratch).map_err(fail)?;
+        let extra = [
+            o.cg_position_ned_m.x,
+            o.cg_position_ned_m.y,
+            o.cg_position_ned_m.z,
+            o.cg_velocity_ned_m_s.x,
+            o.cg_velocity_ned_m_s.y,
+            o.cg_velocity_ned_m_s.z,
+            o.kinetic_energy_j,
+            o.strain_energy_j,
+        ];
+        let first = fmi::log_outputs();
+        self.outputs[first..first + extra.len()].copy_from_slice(&extra);
         self.fresh = true;
         Ok(())
     }
@@ -571,6 +585,14 @@ mod tests {
         let mut i = initialized();
         let theta0 = i.get_real(vr::OUTPUTS + 4).unwrap();
         assert!((theta0 - i.get_real(vr::TRIM + 4).unwrap()).abs() < 1e-12);
+        // The centre of mass flies with the body origin, about 9 km up; the energy is that
+        // of a transport at Mach 0.8.
+        let first = vr::OUTPUTS + fmi::log_outputs() as u32;
+        let (altitude, cg_down) = (i.get_real(vr::OUTPUTS + 2).unwrap(), i.get_real(first + 2).unwrap());
+        assert!((altitude + cg_down).abs() < 30.0, "CG {cg_down} m down, altitude {altitude} m");
+        let airspeed = i.get_real(vr::TRIM + 5).unwrap();
+        let kinetic = i.get_real(first + 6).unwrap();
+        assert!(kinetic > 0.5 * 1e4 * airspeed * airspeed, "kinetic energy {kinetic} J");
         for k in 0..20 {
             i.do_step(k as f64 * 0.005, 0.005).unwrap();
         }
