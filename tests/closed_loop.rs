@@ -270,3 +270,37 @@ fn an_invalid_reference_profile_is_counted_and_dropped_and_a_valid_one_is_used()
     assert_eq!(number(&summary, &["profiles"]), 1.0, "{summary}");
     assert_eq!(number(&summary, &["law_errors"]), 0.0);
 }
+
+#[test]
+fn a_bridge_that_cannot_start_loses_the_ground_station_not_the_flight() {
+    let _one_at_a_time = exclusive();
+    let dir = scratch_dir("bridge_down");
+    // Hold the bridge's port so that it cannot bind.
+    let busy = std::net::UdpSocket::bind("127.0.0.1:0").expect("a port");
+    let port = busy.local_addr().expect("its address").port();
+    let text = format!("{}[bridge]\nbind = \"127.0.0.1:{port}\"\n", doublet_scenario(1.0));
+    let path = scenario(&dir, "scenario.toml", &text);
+    let out = dir.join("out");
+    let p = prefix("bridge_down");
+    let fly = Proc::spawn(
+        "gtm",
+        &[
+            "fly",
+            "--lockstep",
+            "--no-plots",
+            "--prefix",
+            &p,
+            "--scenario",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let (status, stderr) = fly.finish(Duration::from_secs(120));
+    assert!(status.success(), "gtm fly: {status}: {stderr}");
+    assert!(stderr.contains("Address already in use") && stderr.contains("went on without it"), "{stderr}");
+    let summary = json(&out.join("fly_summary.json"));
+    assert_eq!(number(&summary, &["plant", "steps"]), 1000.0);
+    assert!(summary["bridge"].is_null());
+    drop(busy);
+}

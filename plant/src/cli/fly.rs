@@ -58,6 +58,9 @@ pub(crate) fn sibling(name: &str) -> Result<PathBuf, CliError> {
     }
 }
 
+/// The MAVLink bridge's process name.
+const BRIDGE: &str = "gtm-bridge";
+
 /// Children, killed and reaped if the supervisor returns early.
 struct Children(Vec<(&'static str, Child)>);
 
@@ -114,13 +117,15 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
         .0
         .push(("gtm-controller", controller.map_err(|e| fail(&controller_exe.display().to_string(), e))?));
     if let Some(gcs) = &args.bridge {
-        let bridge_exe = sibling("gtm-bridge")?;
+        let bridge_exe = sibling(BRIDGE)?;
+        // A summary left by an earlier flight must not pass for this one's.
+        let _ = std::fs::remove_file(args.out.join("bridge_summary.json"));
         let mut bridge = common(&bridge_exe);
         if let Some(address) = gcs {
             bridge.arg("--gcs").arg(address);
         }
         let bridge = bridge.spawn().map_err(|e| fail(&bridge_exe.display().to_string(), e))?;
-        children.0.push(("gtm-bridge", bridge));
+        children.0.push((BRIDGE, bridge));
     }
     let plant = plant.spawn();
     children.0.push(("gtm-plant", plant.map_err(|e| fail(&plant_exe.display().to_string(), e))?));
@@ -131,7 +136,10 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
     let statuses = supervise(&mut children, &reference, &status, prepared.scenario.duration_s)?;
     let wall = started.elapsed().as_secs_f64();
     for ((name, _), code) in children.0.iter().zip(&statuses) {
-        if !code.success() {
+        if *name == BRIDGE && !code.success() {
+            // The ground station's view is lost, not the flight.
+            eprintln!("gtm fly: warning: {BRIDGE} exited with {code}; the flight went on without it");
+        } else if !code.success() {
             return Err(fail(name, format!("exited with {code}")));
         }
     }
@@ -165,7 +173,12 @@ fn supervise(
                 done[k] = child.try_wait().map_err(|e| fail(name, e))?;
             }
         }
-        let failed = done.iter().flatten().any(|s| !s.success());
+        // A failed bridge loses the ground station's view, not the flight.
+        let failed = children
+            .0
+            .iter()
+            .zip(&done)
+            .any(|((name, _), s)| *name != BRIDGE && s.is_some_and(|s| !s.success()));
         let plant_done = done.last().is_some_and(Option::is_some);
         if (failed || plant_done || services::termination_requested()) && stopping.is_none() {
             stopping = Some(Instant::now());
@@ -173,7 +186,7 @@ fn supervise(
                 terminate(children, &done, |_| true);
             } else if plant_done {
                 // The bridge serves the ground station until the flight is over.
-                terminate(children, &done, |name| name == "gtm-bridge");
+                terminate(children, &done, |name| name == BRIDGE);
             }
         }
         if stopping.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
@@ -282,8 +295,15 @@ fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String,
         plant["authority"]["epoch"]
     );
     let _ = writeln!(t, "rejected       {}", plant["rejected"]);
-    let bridge =
-        if args.bridge.is_some() { Some(read_json(&args.out.join("bridge_summary.json"))?) } else { None };
+    let bridge_summary = args.out.join("bridge_summary.json");
+    let bridge = if args.bridge.is_some() && bridge_summary.is_file() {
+        Some(read_json(&bridge_summary)?)
+    } else {
+        None
+    };
+    if args.bridge.is_some() && bridge.is_none() {
+        let _ = writeln!(t, "mavlink        the bridge stopped early (see its message above)");
+    }
     if let Some(b) = &bridge {
         let _ = writeln!(
             t,
