@@ -1,5 +1,6 @@
-//! The FMU of the plant against a third-party importer (FMPy, `tests/fmu_check.py`):
-//! `gtm fmu` packs it, `fmpy validate` finds no problem, FMPy's own driver runs it, and an
+//! The FMU of the plant, FMI 2.0 and 3.0, against a third-party importer (FMPy,
+//! `tests/fmu_check.py`): `gtm fmu` packs it, `fmpy validate` finds no problem, FMPy's own
+//! driver runs it, and an
 //! elevator doublet driven through FMPy at variable communication steps gives outputs equal
 //! to `gtm sim`'s log of the same scenario within 1e-9 of each output's peak; two instances
 //! side by side do not interfere, fmi2Reset starts a flight afresh, and refused calls return
@@ -36,13 +37,15 @@ fn run(what: &str, args: &[&str]) {
     print!("{}", String::from_utf8_lossy(&out.stdout));
 }
 
-/// Packs the FMU into `dir`.
-fn pack(dir: &Path) -> PathBuf {
-    let fmu = dir.join("gtm.fmu");
+/// The FMI versions packed.
+const VERSIONS: [&str; 2] = ["2", "3"];
+
+/// Packs the FMU of FMI `version` into `dir`.
+fn pack(dir: &Path, version: &str) -> PathBuf {
+    let fmu = dir.join(format!("gtm_fmi{version}.fmu"));
     let lib = library();
-    let fly =
-        Proc::spawn("gtm", &["fmu", "--out", fmu.to_str().unwrap(), "--library", lib.to_str().unwrap()]);
-    let (status, stderr) = fly.finish(Duration::from_secs(60));
+    let args = ["fmu", "--fmi", version, "--out", fmu.to_str().unwrap(), "--library", lib.to_str().unwrap()];
+    let (status, stderr) = Proc::spawn("gtm", &args).finish(Duration::from_secs(60));
     assert!(status.success(), "gtm fmu: {status}: {stderr}");
     fmu
 }
@@ -50,26 +53,28 @@ fn pack(dir: &Path) -> PathBuf {
 #[test]
 fn fmpy_validates_the_fmu_and_runs_it() {
     let dir = scratch_dir("fmu_validate");
-    let fmu = pack(&dir);
-    let (f, out) = (fmu.to_str().unwrap(), dir.join("validate.json"));
-    run("fmpy validate", &["python3", "-m", "fmpy", "validate", f]);
-    run(
-        "fmu_check.py validate",
-        &["python3", script().to_str().unwrap(), "validate", f, out.to_str().unwrap()],
-    );
-    let v = json(&out);
-    assert_eq!(v["problems"].as_array().map(Vec::len), Some(0), "{v}");
-    assert_eq!(number(&v, &["rows"]), 501.0);
-    assert_eq!(v["finite"], true);
-    // Started at trim (θ ≈ 3.19°, MODEL.md §11) and held it.
-    let (start, end) = (number(&v, &["theta_start"]), number(&v, &["theta_end"]));
-    assert!((start.to_degrees() - 3.19).abs() < 0.05 && (end - start).abs() < 1e-6, "not at trim: {v}");
+    for version in VERSIONS {
+        let fmu = pack(&dir, version);
+        let (f, out) = (fmu.to_str().unwrap(), dir.join(format!("validate{version}.json")));
+        run("fmpy validate", &["python3", "-m", "fmpy", "validate", f]);
+        run(
+            "fmu_check.py validate",
+            &["python3", script().to_str().unwrap(), "validate", f, out.to_str().unwrap()],
+        );
+        let v = json(&out);
+        println!("FMI {version}: {v}");
+        assert_eq!(v["problems"].as_array().map(Vec::len), Some(0), "FMI {version}: {v}");
+        assert_eq!(number(&v, &["rows"]), 501.0);
+        assert_eq!(v["finite"], true);
+        // Started at trim (θ ≈ 3.19°, MODEL.md §11) and held it.
+        let (start, end) = (number(&v, &["theta_start"]), number(&v, &["theta_end"]));
+        assert!((start.to_degrees() - 3.19).abs() < 0.05 && (end - start).abs() < 1e-6, "not at trim: {v}");
+    }
 }
 
 #[test]
 fn a_doublet_through_fmpy_equals_the_in_process_simulation() {
     let dir = scratch_dir("fmu_doublet");
-    let fmu = pack(&dir);
     let reference = scenario(
         &dir,
         "doublet.toml",
@@ -95,43 +100,45 @@ plots = false
     );
     let (status, stderr) = sim.finish(Duration::from_secs(120));
     assert!(status.success(), "gtm sim: {status}: {stderr}");
-    let out = dir.join("doublet.json");
     let log = sim_out.join("log.csv");
-    run(
-        "fmu_check.py doublet",
-        &[
-            "python3",
-            script().to_str().unwrap(),
+    for version in VERSIONS {
+        let fmu = pack(&dir, version);
+        let out = dir.join(format!("doublet{version}.json"));
+        let check = script();
+        let args = [
+            check.to_str().unwrap(),
             "doublet",
             fmu.to_str().unwrap(),
             log.to_str().unwrap(),
             out.to_str().unwrap(),
-        ],
-    );
-    let r = json(&out);
-    println!(
-        "{} communication points, {} outputs compared: largest difference {} (single), {} (after reset), {} (side by side) of the output's peak; trim instance drifted {} rad",
-        r["communication_points"],
-        r["compared_outputs"],
-        r["single"],
-        r["after_reset"],
-        r["side_by_side"],
-        r["trim_instance_theta_drift"]
-    );
-    assert_eq!(number(&r, &["compared_outputs"]), 41.0, "every output is compared");
-    assert!(number(&r, &["communication_points"]) > 900.0);
-    for key in ["single", "after_reset", "side_by_side"] {
-        assert!(
-            number(&r, &[key]) <= 1e-9,
-            "{key}: {} of the peak (worst output {})",
-            r[key],
-            r["single_worst_output"]
+        ];
+        run("fmu_check.py doublet", &[&["python3"][..], &args].concat());
+        let r = json(&out);
+        println!(
+            "FMI {version}: {} communication points, {} outputs compared: largest difference {} (single), {} (after reset), {} (side by side) of the output's peak; trim instance drifted {} rad",
+            r["communication_points"],
+            r["compared_outputs"],
+            r["single"],
+            r["after_reset"],
+            r["side_by_side"],
+            r["trim_instance_theta_drift"]
         );
-    }
-    // The instance flown at trim beside the doublet stayed there.
-    assert!(number(&r, &["trim_instance_theta_drift"]) < 1e-9, "the trim instance moved: {r}");
-    for (call, e) in r["errors"].as_object().expect("errors") {
-        assert_eq!(e["refused"], true, "{call} was not refused: {e}");
-        assert_eq!(e["logged"], true, "{call}: no message through the logger: {e}");
+        assert_eq!(r["fmi_version"], format!("{version}.0"));
+        assert_eq!(number(&r, &["compared_outputs"]), 41.0, "every log output is compared");
+        assert!(number(&r, &["communication_points"]) > 900.0);
+        for key in ["single", "after_reset", "side_by_side"] {
+            let worst = number(&r, &[key]);
+            assert!(
+                worst <= 1e-9,
+                "FMI {version}, {key}: {worst} of the peak (worst output {})",
+                r["single_worst_output"]
+            );
+        }
+        // The instance flown at trim beside the doublet stayed there.
+        assert!(number(&r, &["trim_instance_theta_drift"]) < 1e-9, "the trim instance moved: {r}");
+        for (call, e) in r["errors"].as_object().expect("errors") {
+            assert_eq!(e["refused"], true, "FMI {version}: {call} was not refused: {e}");
+            assert_eq!(e["logged"], true, "FMI {version}: {call}: no message through the logger: {e}");
+        }
     }
 }

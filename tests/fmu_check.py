@@ -4,6 +4,8 @@
   fmu_check.py validate FMU OUT.json
   fmu_check.py doublet FMU REFERENCE_LOG.csv OUT.json
 
+FMU is an FMI 2.0 or 3.0 co-simulation FMU (the version is read from its description).
+
 `doublet` drives the FMU through FMPy's FMU2Slave with the elevator doublet of the
 reference scenario (0.5 deg, from 1 s, 0.5 s up and 0.5 s down; the inputs are increments on
 trim, held over each communication step) at variable communication steps, and compares every
@@ -19,6 +21,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
                        fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE)
+from fmpy.fmi3 import FMU3Slave
 from fmpy import calloc, free
 from fmpy.validation import validate_fmu
 
@@ -38,33 +41,72 @@ def doublet(t):
     return AMPLITUDE if s < 0.5 * DURATION else -AMPLITUDE
 
 
+class Slave:
+    """One instance, with the calls of either FMI version under one name."""
+
+    def __init__(self, fmu, name, messages):
+        self.v3 = fmu.v3
+        kwargs = dict(guid=fmu.md.guid, unzipDirectory=fmu.dir,
+                      modelIdentifier=fmu.md.coSimulation.modelIdentifier, instanceName=name)
+        if self.v3:
+            self.s = FMU3Slave(**kwargs)
+            self.s.instantiate(logMessage=lambda env, status, category, message:
+                               messages.append(message.decode(errors="replace")))
+        else:
+            self.s = FMU2Slave(**kwargs)
+
+            def logger(env, instance, status, category, message):
+                messages.append(message.decode(errors="replace"))
+
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self._keep = (logger, callbacks)
+            self.s.instantiate(callbacks=callbacks)
+
+    def setup(self):
+        if not self.v3:
+            self.s.setupExperiment(startTime=0.0)
+
+    def enter(self):
+        if self.v3:
+            self.s.enterInitializationMode(startTime=0.0)
+        else:
+            self.s.enterInitializationMode()
+
+    def initialize(self):
+        self.setup()
+        self.enter()
+        self.s.exitInitializationMode()
+
+    def get_real(self, vrs):
+        return self.s.getFloat64(vrs) if self.v3 else self.s.getReal(vrs)
+
+    def set_real(self, vrs, values):
+        return self.s.setFloat64(vrs, values) if self.v3 else self.s.setReal(vrs, values)
+
+    def set_integer(self, vrs, values):
+        return self.s.setInt32(vrs, values) if self.v3 else self.s.setInteger(vrs, values)
+
+    def __getattr__(self, name):
+        return getattr(self.s, name)
+
+
 class Fmu:
     def __init__(self, path):
         self.md = read_model_description(path)
+        self.v3 = self.md.fmiVersion.startswith("3")
         self.dir = extract(path)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self.out_vr = [self.vr[n] for n in self.outputs]
 
     def instance(self, name, messages):
-        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                          modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-
-        def logger(env, instance, status, category, message):
-            messages.append(message.decode(errors="replace"))
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        slave._keep = (logger, callbacks)
-        slave.instantiate(callbacks=callbacks)
-        return slave
+        return Slave(self, name, messages)
 
     def initialize(self, slave):
-        slave.setupExperiment(startTime=0.0)
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
+        slave.initialize()
 
 
 def steps():
@@ -87,8 +129,8 @@ def fly(fmu, slave, elevator=True, until_ms=STOP_MS, each=None):
         if t_ms >= until_ms:
             break
         t = t_ms * H
-        slave.setReal([fmu.vr["delta_elevator_rad"]], [doublet(t) if elevator else 0.0])
-        rows[t_ms] = slave.getReal(fmu.out_vr)
+        slave.set_real([fmu.vr["delta_elevator_rad"]], [doublet(t) if elevator else 0.0])
+        rows[t_ms] = slave.get_real(fmu.out_vr)
         if each:
             each(t_ms)
         slave.doStep(currentCommunicationPoint=t, communicationStepSize=h_ms * H)
@@ -126,7 +168,7 @@ def doublet_mode(path, reference, out):
     fmu = Fmu(path)
     log = np.genfromtxt(reference, delimiter=",", names=True)
     assert np.allclose(log["time_s"][:STOP_MS], np.arange(STOP_MS) * H), "the reference log is not at 1 kHz"
-    result = {"outputs": len(fmu.outputs)}
+    result = {"outputs": len(fmu.outputs), "fmi_version": fmu.md.fmiVersion}
     messages = []
     # One instance, variable steps.
     a = fmu.instance("a", messages)
@@ -149,15 +191,15 @@ def doublet_mode(path, reference, out):
     c_theta = []
 
     def step_c(t_ms):
-        c.setReal([fmu.vr["delta_elevator_rad"]], [0.0])
-        c_theta.append(c.getReal(fmu.out_vr)[theta])
+        c.set_real([fmu.vr["delta_elevator_rad"]], [0.0])
+        c_theta.append(c.get_real(fmu.out_vr)[theta])
         c.doStep(currentCommunicationPoint=t_ms * H, communicationStepSize=step_of[t_ms] * H)
 
     step_of = dict(steps())
     rows_b = fly(fmu, b, each=step_c)
     result["side_by_side"] = compare(fmu, rows_b, log)[0]
     result["trim_instance_theta_drift"] = float(max(abs(x - c_theta[0]) for x in c_theta))
-    result["trim_theta"] = c.getReal([fmu.vr["trim_theta_rad"]])[0]
+    result["trim_theta"] = c.get_real([fmu.vr["trim_theta_rad"]])[0]
     for s in (b, c):
         s.terminate()
         s.freeInstance()
@@ -165,18 +207,18 @@ def doublet_mode(path, reference, out):
     errors = {}
     d = fmu.instance("d", messages)
     errors["step_before_initialization"] = expect_error(
-        lambda: d.doStep(currentCommunicationPoint=0.0, communicationStepSize=H), messages, "fmi2DoStep")
+        lambda: d.doStep(currentCommunicationPoint=0.0, communicationStepSize=H), messages, "DoStep")
     d.reset()
-    d.setInteger([fmu.vr["n"]], [0])
-    d.setupExperiment(startTime=0.0)
-    d.enterInitializationMode()
+    d.set_integer([fmu.vr["n"]], [0])
+    d.setup()
+    d.enter()
     errors["bad_n"] = expect_error(d.exitInitializationMode, messages, "n")
     d.reset()
-    errors["set_output"] = expect_error(lambda: d.setReal([fmu.vr["theta_rad"]], [1.0]), messages, "theta_rad")
+    errors["set_output"] = expect_error(lambda: d.set_real([fmu.vr["theta_rad"]], [1.0]), messages, "theta_rad")
     d.reset()
     d.setString([fmu.vr["data_file"]], ["/no/such/data.json"])
-    d.setupExperiment(startTime=0.0)
-    d.enterInitializationMode()
+    d.setup()
+    d.enter()
     errors["missing_data_file"] = expect_error(d.exitInitializationMode, messages, "/no/such/data.json")
     d.reset()
     fmu.initialize(d)
@@ -185,11 +227,11 @@ def doublet_mode(path, reference, out):
     d.reset()
     fmu.initialize(d)
     errors["parameter_after_initialization"] = expect_error(
-        lambda: d.setReal([fmu.vr["trim_mach"]], [0.7]), messages, "cannot be set")
+        lambda: d.set_real([fmu.vr["trim_mach"]], [0.7]), messages, "cannot be set")
     d.reset()
     fmu.initialize(d)
     errors["nan_input"] = expect_error(
-        lambda: d.setReal([fmu.vr["delta_elevator_rad"]], [float("nan")]), messages, "finite")
+        lambda: d.set_real([fmu.vr["delta_elevator_rad"]], [float("nan")]), messages, "finite")
     d.freeInstance()
     result["errors"] = errors
     with open(out, "w") as f:

@@ -1,4 +1,5 @@
-//! The plant as an FMI 2.0 co-simulation FMU: its variables and `modelDescription.xml`.
+//! The plant as an FMI 2.0 (and 3.0) co-simulation FMU: its variables and
+//! `modelDescription.xml`.
 //!
 //! One table, [`variables`], gives every variable its value reference, causality,
 //! variability, type, start value, unit and description; the FMU's shared library
@@ -145,6 +146,27 @@ pub mod vr {
     pub const INPUTS: u32 = 20;
     /// The outputs (Real), from here, in [`super::output_names`] order.
     pub const OUTPUTS: u32 = 100;
+    /// FMI 3.0's independent variable, simulation time (Float64).
+    pub const TIME: u32 = 999;
+}
+
+/// The FMI version of a model description.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FmiVersion {
+    /// FMI 2.0 co-simulation.
+    V2,
+    /// FMI 3.0 co-simulation.
+    V3,
+}
+
+impl FmiVersion {
+    /// The platform directory of x86_64 Linux binaries.
+    pub fn linux_platform(self) -> &'static str {
+        match self {
+            Self::V2 => "linux64",
+            Self::V3 => "x86_64-linux",
+        }
+    }
 }
 
 /// The unit of a log column from its suffix.
@@ -281,7 +303,7 @@ fn escape(text: &str) -> String {
 }
 
 /// The units used, as FMI unit definitions (SI base-unit exponents).
-const UNITS: [(&str, &str); 8] = [
+const UNITS: [(&str, &str); 9] = [
     ("m", r#"m="1""#),
     ("rad", r#"rad="1""#),
     ("m/s", r#"m="1" s="-1""#),
@@ -290,27 +312,86 @@ const UNITS: [(&str, &str); 8] = [
     ("N.m", r#"kg="1" m="2" s="-2""#),
     ("Hz", r#"s="-1""#),
     ("J", r#"kg="1" m="2" s="-2""#),
+    ("s", r#"s="1""#),
 ];
 
-/// `modelDescription.xml` with `guid`.
-fn description_with(guid: &str, version: &str) -> String {
-    let vars = variables();
-    let mut x = String::new();
-    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        x,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="gtm_flexible" guid="{guid}" description="NASA Generic Transport Model as a flexible aircraft (Tuzcu and Nguyen, AIAA 2010-2622): six elastic beams, quasi-steady strip aerodynamics, multi-rate integration" generationTool="gtm {version}" variableNamingConvention="flat" numberOfEventIndicators="0">"#
-    );
-    let _ = writeln!(
-        x,
-        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="false" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
-    );
+const DESCRIPTION: &str = "NASA Generic Transport Model as a flexible aircraft (Tuzcu and Nguyen, AIAA 2010-2622): six elastic beams, quasi-steady strip aerodynamics, multi-rate integration";
+
+/// The unit definitions, indented for either version.
+fn unit_definitions(x: &mut String) {
     let _ = writeln!(x, "  <UnitDefinitions>");
     for (name, base) in UNITS {
         let _ = writeln!(x, r#"    <Unit name="{name}"><BaseUnit {base}/></Unit>"#);
     }
     let _ = writeln!(x, "  </UnitDefinitions>");
     let _ = writeln!(x, r#"  <DefaultExperiment startTime="0" stopTime="10" stepSize="0.001"/>"#);
+}
+
+/// FMI 3.0's `modelDescription.xml` with `token` as its instantiation token.
+fn description_v3(token: &str, version: &str) -> String {
+    let vars = variables();
+    let mut x = String::new();
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="3.0" modelName="gtm_flexible" instantiationToken="{token}" description="{DESCRIPTION}" generationTool="gtm {version}" variableNamingConvention="flat">"#
+    );
+    let _ = writeln!(
+        x,
+        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" maxOutputDerivativeOrder="0"/>"#
+    );
+    unit_definitions(&mut x);
+    let _ = writeln!(x, "  <ModelVariables>");
+    let _ = writeln!(
+        x,
+        r#"    <Float64 name="time" valueReference="{}" causality="independent" variability="continuous" unit="s" description="Simulation time"/>"#,
+        vr::TIME
+    );
+    for v in &vars {
+        let unit = if v.unit.is_empty() { String::new() } else { format!(r#" unit="{}""#, escape(v.unit)) };
+        let head = format!(
+            r#"name="{}" valueReference="{}" {} description="{}""#,
+            escape(&v.name),
+            v.value_reference,
+            v.causality.xml(),
+            escape(&v.description)
+        );
+        let element = match &v.start {
+            Start::Real(s) => format!(r#"<Float64 {head} start="{s:?}"{unit}/>"#),
+            Start::RealCalculated => format!(r#"<Float64 {head}{unit}/>"#),
+            Start::Integer(s) => format!(r#"<Int32 {head} start="{s}"/>"#),
+            Start::String(s) => format!(r#"<String {head}><Start value="{}"/></String>"#, escape(s)),
+        };
+        let _ = writeln!(x, "    {element}");
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    let refs = |c: Causality| vars.iter().filter(move |v| v.causality == c).map(|v| v.value_reference);
+    for r in refs(Causality::Output) {
+        let _ = writeln!(x, r#"    <Output valueReference="{r}"/>"#);
+    }
+    for r in refs(Causality::CalculatedParameter).chain(refs(Causality::Output)) {
+        let _ = writeln!(x, r#"    <InitialUnknown valueReference="{r}"/>"#);
+    }
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    x
+}
+
+/// FMI 2.0's `modelDescription.xml` with `guid`.
+fn description_with(guid: &str, version: &str) -> String {
+    let vars = variables();
+    let mut x = String::new();
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="gtm_flexible" guid="{guid}" description="{DESCRIPTION}" generationTool="gtm {version}" variableNamingConvention="flat" numberOfEventIndicators="0">"#
+    );
+    let _ = writeln!(
+        x,
+        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="false" canSerializeFMUstate="false" providesDirectionalDerivative="false"/>"#
+    );
+    unit_definitions(&mut x);
     let _ = writeln!(x, "  <ModelVariables>");
     for v in &vars {
         let unit = if v.unit.is_empty() { String::new() } else { format!(r#" unit="{}""#, escape(v.unit)) };
@@ -351,7 +432,8 @@ fn description_with(guid: &str, version: &str) -> String {
     x
 }
 
-/// The GUID: an FNV-1a hash (128 bits, as two 64-bit halves) of the description without it.
+/// The GUID (FMI 3.0: the instantiation token): an FNV-1a hash (128 bits, as two 64-bit
+/// halves) of the FMI 2.0 description without it.
 pub fn guid() -> String {
     let text = description_with("", env!("CARGO_PKG_VERSION"));
     let hash =
@@ -367,9 +449,12 @@ pub fn guid() -> String {
     )
 }
 
-/// `modelDescription.xml`.
-pub fn model_description() -> String {
-    description_with(&guid(), env!("CARGO_PKG_VERSION"))
+/// `modelDescription.xml` of `version`.
+pub fn model_description(version: FmiVersion) -> String {
+    match version {
+        FmiVersion::V2 => description_with(&guid(), env!("CARGO_PKG_VERSION")),
+        FmiVersion::V3 => description_v3(&guid(), env!("CARGO_PKG_VERSION")),
+    }
 }
 
 #[cfg(test)]
@@ -399,6 +484,7 @@ mod tests {
         refs.dedup();
         assert_eq!(refs.len(), vars.len());
         assert_eq!(guid(), guid());
-        assert!(model_description().contains(&guid()));
+        assert!(model_description(FmiVersion::V2).contains(&guid()));
+        assert!(model_description(FmiVersion::V3).contains(&guid()));
     }
 }

@@ -141,6 +141,11 @@ impl Instance {
         self.phase
     }
 
+    /// Simulation time: the start time plus the macro steps taken.
+    pub fn time(&self) -> f64 {
+        self.flight.as_ref().map_or(self.start_time, |f| self.start_time + f.steps as f64 * f.macro_step)
+    }
+
     /// Runs `f`; an error moves the instance to its error phase.
     fn guarded<T>(&mut self, f: impl FnOnce(&mut Self) -> Result<T, FmuError>) -> Result<T, FmuError> {
         let result = f(self);
@@ -163,9 +168,9 @@ impl Instance {
     /// fmi2SetupExperiment.
     pub fn setup_experiment(&mut self, start_time: f64, stop_time: Option<f64>) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.expect_phase("fmi2SetupExperiment", &[Phase::Instantiated])?;
+            s.expect_phase("SetupExperiment", &[Phase::Instantiated])?;
             if !start_time.is_finite() || stop_time.is_some_and(|t| !(t.is_finite() && t >= start_time)) {
-                return Err(error(format!("fmi2SetupExperiment: start {start_time}, stop {stop_time:?}")));
+                return Err(error(format!("SetupExperiment: start {start_time}, stop {stop_time:?}")));
             }
             s.start_time = start_time;
             Ok(())
@@ -175,7 +180,7 @@ impl Instance {
     /// fmi2EnterInitializationMode.
     pub fn enter_initialization(&mut self) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.expect_phase("fmi2EnterInitializationMode", &[Phase::Instantiated])?;
+            s.expect_phase("EnterInitializationMode", &[Phase::Instantiated])?;
             s.phase = Phase::Initialization;
             Ok(())
         })
@@ -184,7 +189,7 @@ impl Instance {
     /// fmi2ExitInitializationMode: builds the model and trims it (the parameters are final).
     pub fn exit_initialization(&mut self) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.expect_phase("fmi2ExitInitializationMode", &[Phase::Initialization])?;
+            s.expect_phase("ExitInitializationMode", &[Phase::Initialization])?;
             s.build()?;
             s.phase = Phase::StepComplete;
             Ok(())
@@ -194,7 +199,7 @@ impl Instance {
     /// fmi2Terminate.
     pub fn terminate(&mut self) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.expect_phase("fmi2Terminate", &[Phase::StepComplete])?;
+            s.expect_phase("Terminate", &[Phase::StepComplete])?;
             s.phase = Phase::Terminated;
             Ok(())
         })
@@ -313,30 +318,30 @@ impl Instance {
     /// fmi2DoStep from `t` over `h`: whole macro steps of the multi-rate integrator.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.expect_phase("fmi2DoStep", &[Phase::StepComplete])?;
+            s.expect_phase("DoStep", &[Phase::StepComplete])?;
             let start = s.start_time;
             let inputs = s.inputs;
-            let flight = s.flight.as_mut().ok_or_else(|| error("fmi2DoStep: no flight"))?;
+            let flight = s.flight.as_mut().ok_or_else(|| error("DoStep: no flight"))?;
             let big_h = flight.macro_step;
             let now = start + flight.steps as f64 * big_h;
             if !(t.is_finite() && (t - now).abs() <= 1e-6 * big_h) {
-                return Err(error(format!("fmi2DoStep: communication point {t} s, but the FMU is at {now} s")));
+                return Err(error(format!("DoStep: communication point {t} s, but the FMU is at {now} s")));
             }
             let count = (h / big_h).round();
             if !(h.is_finite() && count >= 1.0 && (count * big_h - h).abs() <= 1e-6 * big_h) {
                 return Err(error(format!(
-                    "fmi2DoStep: step {h} s is not a whole number of macro steps of {big_h} s (1/coupling_rate_hz)"
+                    "DoStep: step {h} s is not a whole number of macro steps of {big_h} s (1/coupling_rate_hz)"
                 )));
             }
             let p = &flight.prepared;
             let env = Environment { wind: Some(&p.wind), ..Environment::default() };
             let u = Self::controls(&p.trim.controls, &inputs);
             for _ in 0..count as u64 {
-                flight.integrator.step(&p.model, &u, &env).map_err(|e| error(format!("fmi2DoStep: {e}")))?;
+                flight.integrator.step(&p.model, &u, &env).map_err(|e| error(format!("DoStep: {e}")))?;
                 flight.steps += 1;
             }
             if flight.integrator.state().iter().any(|v| !v.is_finite()) {
-                return Err(error(format!("fmi2DoStep: the flight diverged before {} s", start + flight.steps as f64 * big_h)));
+                return Err(error(format!("DoStep: the flight diverged before {} s", start + flight.steps as f64 * big_h)));
             }
             flight.fresh = false;
             Ok(())
@@ -353,7 +358,7 @@ impl Instance {
         if allowed.contains(&self.phase) {
             Ok(())
         } else {
-            let name = variable_name(value_reference, call == "fmi2SetReal");
+            let name = variable_name(value_reference, call == "SetReal");
             let kind = if parameter { "a parameter" } else { "an input" };
             Err(error(format!("{call} {name}: {kind} cannot be set in the {:?} phase", self.phase)))
         }
@@ -364,11 +369,11 @@ impl Instance {
         self.guarded(|s| {
             let name = variable_name(value_reference, true);
             if !value.is_finite() {
-                return Err(error(format!("fmi2SetReal {name}: {value} is not a finite number")));
+                return Err(error(format!("SetReal {name}: {value} is not a finite number")));
             }
             match value_reference {
                 vr::MACH | vr::ALTITUDE | vr::COUPLING_RATE => {
-                    s.settable("fmi2SetReal", value_reference, true)?;
+                    s.settable("SetReal", value_reference, true)?;
                     let p = &mut s.parameters;
                     *match value_reference {
                         vr::MACH => &mut p.mach,
@@ -377,7 +382,7 @@ impl Instance {
                     } = value;
                 }
                 r if (vr::INPUTS..vr::INPUTS + 4).contains(&r) => {
-                    s.settable("fmi2SetReal", value_reference, false)?;
+                    s.settable("SetReal", value_reference, false)?;
                     s.inputs[(r - vr::INPUTS) as usize] = value;
                     if let Some(f) = &mut s.flight {
                         f.fresh = false;
@@ -385,7 +390,7 @@ impl Instance {
                 }
                 _ => {
                     return Err(error(format!(
-                        "fmi2SetReal {name}: not a settable Real (only parameters and inputs are)"
+                        "SetReal {name}: not a settable Real (only parameters and inputs are)"
                     )))
                 }
             }
@@ -396,15 +401,13 @@ impl Instance {
     /// fmi2SetInteger of one variable.
     pub fn set_integer(&mut self, value_reference: u32, value: i32) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.settable("fmi2SetInteger", value_reference, true)?;
+            s.settable("SetInteger", value_reference, true)?;
             let p = &mut s.parameters;
             *match value_reference {
                 vr::N => &mut p.n,
                 vr::REDUCED_MODES => &mut p.reduced_modes,
                 vr::ELASTIC_SUBSTEPS => &mut p.elastic_substeps,
-                _ => {
-                    return Err(error(format!("fmi2SetInteger {value_reference}: no such Integer variable")))
-                }
+                _ => return Err(error(format!("SetInteger {value_reference}: no such Integer variable"))),
             } = value;
             Ok(())
         })
@@ -413,9 +416,9 @@ impl Instance {
     /// fmi2SetString of one variable.
     pub fn set_string(&mut self, value_reference: u32, value: &str) -> Result<(), FmuError> {
         self.guarded(|s| {
-            s.settable("fmi2SetString", value_reference, true)?;
+            s.settable("SetString", value_reference, true)?;
             if value_reference != vr::DATA_FILE {
-                return Err(error(format!("fmi2SetString {value_reference}: no such String variable")));
+                return Err(error(format!("SetString {value_reference}: no such String variable")));
             }
             s.parameters.data_file = value.to_string();
             Ok(())
@@ -427,6 +430,7 @@ impl Instance {
         self.guarded(|s| {
             let p = &s.parameters;
             match value_reference {
+                vr::TIME => return Ok(s.time()),
                 vr::MACH => return Ok(p.mach),
                 vr::ALTITUDE => return Ok(p.altitude_m),
                 vr::COUPLING_RATE => return Ok(p.coupling_rate_hz),
@@ -439,10 +443,10 @@ impl Instance {
             let output =
                 value_reference.checked_sub(vr::OUTPUTS).map(|k| k as usize).filter(|k| *k < s.output_count);
             if !is_trim && output.is_none() {
-                return Err(error(format!("fmi2GetReal {value_reference}: no such Real variable")));
+                return Err(error(format!("GetReal {value_reference}: no such Real variable")));
             }
             s.expect_phase(
-                "fmi2GetReal of a calculated variable",
+                "GetReal of a calculated variable",
                 &[Phase::Initialization, Phase::StepComplete, Phase::Terminated, Phase::Error],
             )?;
             let start = s.start_time;
@@ -466,7 +470,7 @@ impl Instance {
             vr::N => Ok(p.n),
             vr::REDUCED_MODES => Ok(p.reduced_modes),
             vr::ELASTIC_SUBSTEPS => Ok(p.elastic_substeps),
-            _ => Err(error(format!("fmi2GetInteger {value_reference}: no such Integer variable"))),
+            _ => Err(error(format!("GetInteger {value_reference}: no such Integer variable"))),
         }
     }
 
@@ -475,7 +479,7 @@ impl Instance {
         if value_reference == vr::DATA_FILE {
             Ok(&self.parameters.data_file)
         } else {
-            Err(error(format!("fmi2GetString {value_reference}: no such String variable")))
+            Err(error(format!("GetString {value_reference}: no such String variable")))
         }
     }
 }
@@ -563,7 +567,7 @@ mod tests {
     fn calls_out_of_order_and_bad_values_are_errors_with_a_message() {
         let mut i = Instance::new(resources());
         let e = i.do_step(0.0, 0.001).unwrap_err();
-        assert!(e.message.contains("fmi2DoStep") && i.phase() == Phase::Error, "{e}");
+        assert!(e.message.contains("DoStep") && i.phase() == Phase::Error, "{e}");
         i.reset();
         i.set_integer(vr::N, 0).unwrap();
         i.enter_initialization().unwrap();

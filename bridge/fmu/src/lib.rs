@@ -1,6 +1,7 @@
-//! The flexible GTM plant as an FMI 2.0 co-simulation FMU: the C interface.
+//! The flexible GTM plant as an FMI 2.0 and 3.0 co-simulation FMU: the C interface.
 //!
-//! Every `fmi2…` function of the standard is exported (FMI 2.0, sections 2.1 and 4.2). Each
+//! Every `fmi2…` function of the standard is exported (FMI 2.0, sections 2.1 and 4.2), and
+//! every `fmi3…` one ([`fmi3`]): one library serves both archives `gtm fmu` packs. Each
 //! one checks its pointers, runs inside `catch_unwind` (a panic is reported as fmi2Fatal, never
 //! unwinds into the importer) and reports every refused call through the importer's logger
 //! with the instance name. The behaviour lives in [`instance`]; the variables and
@@ -11,6 +12,7 @@
 //! interpolation of inputs; they are held over each step), output derivatives, asynchronous
 //! steps (fmi2CancelStep, fmi2GetStatus…). Boolean variables: there are none.
 
+pub mod fmi3;
 pub mod instance;
 
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
@@ -20,54 +22,80 @@ use std::path::PathBuf;
 use instance::{FmuError, Instance, Status};
 
 /// The importer's logger: (environment, instance name, status, category, message, ...).
-type Logger = unsafe extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char, ...);
+type Fmi2Logger = unsafe extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char, ...);
 
 /// fmi2CallbackFunctions.
 #[repr(C)]
 #[derive(Clone, Copy)]
 pub struct CallbackFunctions {
-    logger: Option<Logger>,
+    logger: Option<Fmi2Logger>,
     allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
     free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
     step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
     component_environment: *mut c_void,
 }
 
-/// What an fmi2Component points to.
-struct Component {
-    name: CString,
-    callbacks: CallbackFunctions,
-    logging_on: bool,
-    instance: Instance,
+/// FMI 3.0's logMessage callback: (environment, status, category, message).
+pub(crate) type LogMessage = unsafe extern "C" fn(*mut c_void, c_int, *const c_char, *const c_char);
+
+/// The importer's logger, of either version.
+#[derive(Clone, Copy)]
+pub(crate) enum Logger {
+    /// FMI 2.0's callbacks (printf-style logger).
+    Fmi2(CallbackFunctions),
+    /// FMI 3.0's logMessage and instance environment.
+    Fmi3(Option<LogMessage>, *mut c_void),
+}
+
+/// What an fmi2Component (an fmi3Instance) points to.
+pub(crate) struct Component {
+    pub(crate) name: CString,
+    pub(crate) logger: Logger,
+    pub(crate) logging_on: bool,
+    pub(crate) instance: Instance,
     /// Strings handed out by fmi2GetString, valid until the next call.
-    strings: Vec<CString>,
+    pub(crate) strings: Vec<CString>,
 }
 
 impl Component {
     /// Sends `message` to the importer's logger, as the format string itself with every '%'
     /// doubled: importers that format it (C printf) print it as is, and those that do not
     /// (FMPy, which cannot read C varargs) still see the message.
-    fn log(&self, status: Status, category: &str, message: &str) {
-        let Some(logger) = self.callbacks.logger else { return };
-        let format = message.replace('\0', " ").replace('%', "%%");
-        let (Ok(category), Ok(format)) = (CString::new(category), CString::new(format)) else {
-            return;
-        };
-        // SAFETY: the importer's logger, called with valid NUL-terminated strings and a
-        // format without conversions (no arguments follow).
-        unsafe {
-            logger(
-                self.callbacks.component_environment,
-                self.name.as_ptr(),
-                status as c_int,
-                category.as_ptr(),
-                format.as_ptr(),
-            )
-        };
+    pub(crate) fn log(&self, status: Status, category: &str, message: &str) {
+        let message = message.replace('\0', " ");
+        match self.logger {
+            Logger::Fmi2(callbacks) => {
+                let Some(logger) = callbacks.logger else { return };
+                let (Ok(category), Ok(format)) =
+                    (CString::new(category), CString::new(message.replace('%', "%%")))
+                else {
+                    return;
+                };
+                // SAFETY: the importer's logger, called with valid NUL-terminated strings and a
+                // format without conversions (no arguments follow).
+                unsafe {
+                    logger(
+                        callbacks.component_environment,
+                        self.name.as_ptr(),
+                        status as c_int,
+                        category.as_ptr(),
+                        format.as_ptr(),
+                    )
+                };
+            }
+            Logger::Fmi3(Some(log), environment) => {
+                let (Ok(category), Ok(message)) = (CString::new(category), CString::new(message)) else {
+                    return;
+                };
+                // SAFETY: the importer's logMessage with valid NUL-terminated strings.
+                unsafe { log(environment, status as c_int, category.as_ptr(), message.as_ptr()) };
+            }
+            Logger::Fmi3(None, _) => {}
+        }
     }
 
     /// The status of `result`, its error logged.
-    fn report<T>(&self, result: Result<T, FmuError>) -> Status {
+    pub(crate) fn report<T>(&self, result: Result<T, FmuError>) -> Status {
         match result {
             Ok(_) => Status::Ok,
             Err(e) => {
@@ -79,7 +107,7 @@ impl Component {
 }
 
 /// Runs `f` on the component behind `c`: fmi2Error for a null component, fmi2Fatal for a panic.
-fn with(c: *mut c_void, f: impl FnOnce(&mut Component) -> Status) -> c_int {
+pub(crate) fn with(c: *mut c_void, f: impl FnOnce(&mut Component) -> Status) -> c_int {
     if c.is_null() {
         return Status::Error as c_int;
     }
@@ -94,7 +122,7 @@ fn with(c: *mut c_void, f: impl FnOnce(&mut Component) -> Status) -> c_int {
 ///
 /// # Safety
 /// `s` is null or a NUL-terminated string valid for the call.
-unsafe fn text<'a>(s: *const c_char) -> Option<&'a str> {
+pub(crate) unsafe fn text<'a>(s: *const c_char) -> Option<&'a str> {
     if s.is_null() {
         None
     } else {
@@ -107,7 +135,7 @@ unsafe fn text<'a>(s: *const c_char) -> Option<&'a str> {
 ///
 /// # Safety
 /// `p` points to `n` valid values, or n = 0.
-unsafe fn values<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
+pub(crate) unsafe fn values<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     if n == 0 {
         Some(&[])
     } else if p.is_null() {
@@ -122,7 +150,7 @@ unsafe fn values<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
 ///
 /// # Safety
 /// `p` points to `n` writable values, or n = 0.
-unsafe fn values_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
+pub(crate) unsafe fn values_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
     if n == 0 {
         Some(&mut [])
     } else if p.is_null() {
@@ -153,7 +181,7 @@ pub fn resource_directory(uri: &str) -> Option<PathBuf> {
     Some(PathBuf::from(String::from_utf8(decoded).ok()?))
 }
 
-const NULL_ARGUMENT: &str = "a null pointer where an array was expected";
+pub(crate) const NULL_ARGUMENT: &str = "a null pointer where an array was expected";
 
 #[no_mangle]
 pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
@@ -191,7 +219,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
         let name = unsafe { text(instance_name) }.unwrap_or("gtm");
         let mut component = Component {
             name: CString::new(name).unwrap_or_default(),
-            callbacks,
+            logger: Logger::Fmi2(callbacks),
             logging_on: logging_on != 0,
             instance: Instance::new(None),
             strings: Vec::new(),
@@ -321,7 +349,7 @@ pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> c_int {
 }
 
 /// Applies `f` to each (value reference, value) pair; the first error stops.
-fn each<V, R>(
+pub(crate) fn each<V, R>(
     c: &mut Component,
     refs: Option<&[u32]>,
     vals: Option<V>,
@@ -516,7 +544,7 @@ pub unsafe extern "C" fn fmi2DoStep(c: *mut c_void, t: f64, h: f64, _no_set_stat
 }
 
 /// A call this FMU does not provide (modelDescription.xml says so): fmi2Error, logged.
-fn unsupported(c: *mut c_void, call: &str) -> c_int {
+pub(crate) fn unsupported(c: *mut c_void, call: &str) -> c_int {
     with(c, |c| {
         c.report::<()>(Err(FmuError {
             status: Status::Error,

@@ -157,6 +157,9 @@ enum Command {
         /// The shared library to pack; libgtm_fmu.so beside gtm when absent.
         #[arg(long, value_name = "FILE.so")]
         library: Option<PathBuf>,
+        /// FMI version: 2 (FMI 2.0) or 3 (FMI 3.0).
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+        fmi: u8,
     },
     /// Fly every scenario of a directory with each law (lockstep, through the processes) and
     /// compare: tables, plots and the time-delay margins of MRAC and OCM.
@@ -233,7 +236,10 @@ fn main() -> ExitCode {
         ),
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
-        Command::Fmu { out, library } => plant::cli::fmu::run_fmu(&out, library.as_deref()),
+        Command::Fmu { out, library, fmi } => {
+            let version = if fmi == 3 { plant::fmi::FmiVersion::V3 } else { plant::fmi::FmiVersion::V2 };
+            plant::cli::fmu::run_fmu(&out, library.as_deref(), version)
+        }
         Command::Swap { prefix, law, scenario, out, timeout } => {
             run_swap(&SwapArgs { prefix, law, scenario, out, timeout_s: timeout })
         }
