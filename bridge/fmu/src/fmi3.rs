@@ -10,7 +10,7 @@ use std::ffi::{c_char, c_int, c_void, CString};
 use std::panic::catch_unwind;
 
 use crate::instance::{FmuError, Instance, Status};
-use crate::{each, text, unsupported, values, values_mut, with, Component, LogMessage, Logger};
+use crate::{text, unsupported, with, Component, LogMessage, Logger};
 
 #[no_mangle]
 pub extern "C" fn fmi3GetVersion() -> *const c_char {
@@ -185,14 +185,16 @@ pub extern "C" fn fmi3Reset(c: *mut c_void) -> c_int {
     })
 }
 
-/// Every variable is a scalar: nValues must equal nValueReferences.
-fn scalars(c: &Component, n: usize, n_values: usize) -> Result<(), Status> {
+/// Every variable is a scalar: with nValues equal to nValueReferences the call is FMI 2.0's
+/// `fmi2_call`; otherwise fmi3Error, logged.
+fn scalars(c: *mut c_void, n: usize, n_values: usize, fmi2_call: impl FnOnce() -> c_int) -> c_int {
     if n == n_values {
-        Ok(())
-    } else {
-        let message = format!("{n_values} values for {n} value references: every variable is a scalar");
-        Err(c.report::<()>(Err(FmuError { status: Status::Error, message })))
+        return fmi2_call();
     }
+    with(c, |c| {
+        let message = format!("{n_values} values for {n} value references: every variable is a scalar");
+        c.report::<()>(Err(FmuError { status: Status::Error, message }))
+    })
 }
 
 /// fmi3GetFloat64.
@@ -207,17 +209,8 @@ pub unsafe extern "C" fn fmi3GetFloat64(
     value: *mut f64,
     n_values: usize,
 ) -> c_int {
-    with(c, |c| {
-        if let Err(s) = scalars(c, n, n_values) {
-            return s;
-        }
-        // SAFETY: as the caller promises.
-        let (refs, out) = unsafe { (values(vr, n), values_mut(value, n)) };
-        each(c, refs, out, |i, r, k, out| {
-            out[k] = i.get_real(r)?;
-            Ok(())
-        })
-    })
+    // SAFETY: the same contract as fmi2GetReal's.
+    scalars(c, n, n_values, || unsafe { crate::fmi2GetReal(c, vr, n, value) })
 }
 
 /// fmi3GetInt32.
@@ -232,17 +225,8 @@ pub unsafe extern "C" fn fmi3GetInt32(
     value: *mut i32,
     n_values: usize,
 ) -> c_int {
-    with(c, |c| {
-        if let Err(s) = scalars(c, n, n_values) {
-            return s;
-        }
-        // SAFETY: as the caller promises.
-        let (refs, out) = unsafe { (values(vr, n), values_mut(value, n)) };
-        each(c, refs, out, |i, r, k, out| {
-            out[k] = i.get_integer(r)?;
-            Ok(())
-        })
-    })
+    // SAFETY: the same contract as fmi2GetInteger's.
+    scalars(c, n, n_values, || unsafe { crate::fmi2GetInteger(c, vr, n, value) })
 }
 
 /// fmi3GetString.
@@ -257,14 +241,8 @@ pub unsafe extern "C" fn fmi3GetString(
     value: *mut *const c_char,
     n_values: usize,
 ) -> c_int {
-    if !c.is_null() {
-        let bad = with(c, |c| scalars(c, n, n_values).err().unwrap_or(Status::Ok));
-        if bad != Status::Ok as c_int {
-            return bad;
-        }
-    }
     // SAFETY: the same contract as fmi2GetString's.
-    unsafe { crate::fmi2GetString(c, vr, n, value) }
+    scalars(c, n, n_values, || unsafe { crate::fmi2GetString(c, vr, n, value) })
 }
 
 /// fmi3SetFloat64.
@@ -279,14 +257,8 @@ pub unsafe extern "C" fn fmi3SetFloat64(
     value: *const f64,
     n_values: usize,
 ) -> c_int {
-    with(c, |c| {
-        if let Err(s) = scalars(c, n, n_values) {
-            return s;
-        }
-        // SAFETY: as the caller promises.
-        let (refs, vals) = unsafe { (values(vr, n), values(value, n)) };
-        each(c, refs, vals, |i, r, k, vals| i.set_real(r, vals[k]))
-    })
+    // SAFETY: the same contract as fmi2SetReal's.
+    scalars(c, n, n_values, || unsafe { crate::fmi2SetReal(c, vr, n, value) })
 }
 
 /// fmi3SetInt32.
@@ -301,14 +273,8 @@ pub unsafe extern "C" fn fmi3SetInt32(
     value: *const i32,
     n_values: usize,
 ) -> c_int {
-    with(c, |c| {
-        if let Err(s) = scalars(c, n, n_values) {
-            return s;
-        }
-        // SAFETY: as the caller promises.
-        let (refs, vals) = unsafe { (values(vr, n), values(value, n)) };
-        each(c, refs, vals, |i, r, k, vals| i.set_integer(r, vals[k]))
-    })
+    // SAFETY: the same contract as fmi2SetInteger's.
+    scalars(c, n, n_values, || unsafe { crate::fmi2SetInteger(c, vr, n, value) })
 }
 
 /// fmi3SetString.
@@ -323,14 +289,8 @@ pub unsafe extern "C" fn fmi3SetString(
     value: *const *const c_char,
     n_values: usize,
 ) -> c_int {
-    if !c.is_null() {
-        let bad = with(c, |c| scalars(c, n, n_values).err().unwrap_or(Status::Ok));
-        if bad != Status::Ok as c_int {
-            return bad;
-        }
-    }
     // SAFETY: the same contract as fmi2SetString's.
-    unsafe { crate::fmi2SetString(c, vr, n, value) }
+    scalars(c, n, n_values, || unsafe { crate::fmi2SetString(c, vr, n, value) })
 }
 
 /// fmi3DoStep: whole macro steps over the communication step; never an event, an early
