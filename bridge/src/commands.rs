@@ -28,7 +28,7 @@ use mavlink::dialects::common::{
     AttitudeTargetTypemask, MavCmd, MavFrame, MavMessage, MavResult, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
     MANUAL_CONTROL_DATA, SET_ATTITUDE_TARGET_DATA,
 };
-use schemas::check::{Setpoint, SETPOINT_LIMITS};
+use schemas::check::Setpoint;
 use schemas::config::BridgeConfig;
 use schemas::wire::{PlantState, ReferenceProfile, SampleHeader, SetpointPoint};
 
@@ -143,9 +143,7 @@ impl SetpointWriter {
                     }
                     _ => return Outcome::Ack(ack(MavResult::MAV_RESULT_UNSUPPORTED)),
                 };
-                if !in_limits(&Setpoint { altitude_m: altitude, ..current }) {
-                    return Outcome::Ack(ack(MavResult::MAV_RESULT_DENIED));
-                }
+                // Out of the setpoint limits: the profile's check refuses it (DENIED) below.
                 self.climb(state.header.sim_time_s, &current, altitude)
             }
             _ => return Outcome::Ack(ack(MavResult::MAV_RESULT_UNSUPPORTED)),
@@ -259,12 +257,6 @@ fn point(time_s: f64, ramp_s: f64, s: &Setpoint) -> SetpointPoint {
         airspeed_m_s: s.airspeed_m_s,
         altitude_m: s.altitude_m,
     }
-}
-
-/// Whether a setpoint is within [`SETPOINT_LIMITS`].
-fn in_limits(s: &Setpoint) -> bool {
-    let values = [s.theta_rad, s.phi_rad, s.airspeed_m_s, s.altitude_m];
-    SETPOINT_LIMITS.iter().zip(values).all(|((_, lo, hi), v)| v.is_finite() && (*lo..=*hi).contains(&v))
 }
 
 #[cfg(test)]

@@ -210,6 +210,7 @@ struct Bridge {
     reference_in: services::Receiver<schemas::wire::ReferenceProfile>,
     reference_out: services::Sender<schemas::wire::ReferenceProfile>,
     streams: [Stream; 6],
+    /// The plant's flags and counts as last received (the rest of the status is derived).
     status: FlightStatus,
     laws: BTreeMap<u32, u32>,
     authority: u32,
@@ -217,6 +218,8 @@ struct Bridge {
     sequence: u8,
     frame: Vec<u8>,
     named: Vec<MavMessage>,
+    /// The frames of one datagram that passed the checks (reused).
+    inbound: Vec<Inbound>,
     counters: Counters,
 }
 
@@ -251,6 +254,7 @@ impl Bridge {
             sequence: 0,
             frame: Vec::with_capacity(mavlink::consts::MAX_FRAME_SIZE),
             named: Vec::new(),
+            inbound: Vec::new(),
             counters: Counters::default(),
         })
     }
@@ -265,9 +269,8 @@ impl Bridge {
             self.take_status()?;
             self.read_socket(&mut datagram)?;
             if Instant::now() >= next_heartbeat {
-                self.status.plant_alive = self.last_state.is_some_and(|(at, _)| at.elapsed() < PLANT_SILENCE);
-                self.status.law = self.laws.get(&self.authority).copied();
-                self.send(&telemetry::heartbeat(&self.status), self.gcs);
+                let status = self.flight_status();
+                self.send(&telemetry::heartbeat(&status), self.gcs);
                 next_heartbeat += period;
                 if next_heartbeat < Instant::now() {
                     next_heartbeat = Instant::now() + period;
@@ -294,7 +297,6 @@ impl Bridge {
             }
             self.counters.states += 1;
             self.last_state = Some((Instant::now(), t));
-            self.status.plant_alive = true;
             self.status.flags = s.flags;
             self.authority = s.authority_controller;
             self.writer.observe_state(&s);
@@ -303,13 +305,23 @@ impl Bridge {
         Ok(())
     }
 
+    /// What the heartbeat and the system status report now: the plant's flags and counts as
+    /// last received, with the liveness, the law in authority and the link's counts derived.
+    fn flight_status(&self) -> FlightStatus {
+        FlightStatus {
+            plant_alive: self.last_state.is_some_and(|(at, _)| at.elapsed() < PLANT_SILENCE),
+            law: self.laws.get(&self.authority).copied(),
+            link_errors: self.counters.defects.total(),
+            link_frames: self.counters.received.values().sum(),
+            ..self.status
+        }
+    }
+
     fn send_telemetry(&mut self, s: &PlantState, t: f64) {
         let gcs = self.gcs;
         if self.streams[0].due(t) {
-            self.status.law = self.laws.get(&self.authority).copied();
-            self.status.link_errors = self.counters.defects.total();
-            self.status.link_frames = self.counters.received.values().sum();
-            self.send(&telemetry::sys_status(&self.status), gcs);
+            let status = self.flight_status();
+            self.send(&telemetry::sys_status(&status), gcs);
         }
         if self.streams[1].due(t) {
             self.send(&telemetry::attitude(s), gcs);
@@ -373,11 +385,12 @@ impl Bridge {
                 Err(e) => return Err(BridgeError::Socket(format!("receive: {e}"))),
             };
             self.counters.datagrams += 1;
-            let mut inbound = Vec::new();
+            let mut inbound = std::mem::take(&mut self.inbound);
             self.reader.scan(&datagram[..len], &mut self.counters.defects, |m| inbound.push(m));
-            for m in inbound {
+            for m in inbound.drain(..) {
                 self.act(m, from)?;
             }
+            self.inbound = inbound;
         }
     }
 

@@ -9,7 +9,7 @@
 use std::ffi::{c_char, c_int, c_void, CString};
 use std::panic::catch_unwind;
 
-use crate::instance::{FmuError, Instance, Status};
+use crate::instance::{Instance, Status};
 use crate::{text, unsupported, with, Component, LogMessage, Logger};
 
 #[no_mangle]
@@ -161,8 +161,7 @@ pub extern "C" fn fmi3EnterStepMode(c: *mut c_void) -> c_int {
         if c.instance.phase() == crate::instance::Phase::StepComplete {
             Status::Ok
         } else {
-            let message = format!("fmi3EnterStepMode: not allowed in the {:?} phase", c.instance.phase());
-            c.report::<()>(Err(FmuError { status: Status::Error, message }))
+            c.refuse(format!("fmi3EnterStepMode: not allowed in the {:?} phase", c.instance.phase()))
         }
     })
 }
@@ -191,10 +190,7 @@ fn scalars(c: *mut c_void, n: usize, n_values: usize, fmi2_call: impl FnOnce() -
     if n == n_values {
         return fmi2_call();
     }
-    with(c, |c| {
-        let message = format!("{n_values} values for {n} value references: every variable is a scalar");
-        c.report::<()>(Err(FmuError { status: Status::Error, message }))
-    })
+    with(c, |c| c.refuse(format!("{n_values} values for {n} value references: every variable is a scalar")))
 }
 
 /// fmi3GetFloat64.

@@ -50,7 +50,8 @@ impl fmt::Display for FmuError {
     }
 }
 
-fn error(message: impl Into<String>) -> FmuError {
+/// An fmi2Error / fmi3Error with `message`.
+pub fn error(message: impl Into<String>) -> FmuError {
     FmuError { status: Status::Error, message: message.into() }
 }
 

@@ -19,7 +19,7 @@ use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
-use instance::{FmuError, Instance, Status};
+use instance::{error, FmuError, Instance, Status};
 
 /// The importer's logger: (environment, instance name, status, category, message, ...).
 type Fmi2Logger = unsafe extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char, ...);
@@ -92,6 +92,11 @@ impl Component {
             }
             Logger::Fmi3(None, _) => {}
         }
+    }
+
+    /// Refuses the call with `message` (logged): fmi2Error.
+    pub(crate) fn refuse(&self, message: impl Into<String>) -> Status {
+        self.report::<()>(Err(error(message)))
     }
 
     /// The status of `result`, its error logged.
@@ -356,8 +361,7 @@ pub(crate) fn each<V, R>(
     mut f: impl FnMut(&mut Instance, u32, usize, &mut V) -> Result<R, FmuError>,
 ) -> Status {
     let (Some(refs), Some(mut vals)) = (refs, vals) else {
-        return c
-            .report::<()>(Err(instance::FmuError { status: Status::Error, message: NULL_ARGUMENT.into() }));
+        return c.refuse(NULL_ARGUMENT);
     };
     for (k, r) in refs.iter().enumerate() {
         let result = f(&mut c.instance, *r, k, &mut vals);
@@ -420,10 +424,7 @@ pub unsafe extern "C" fn fmi2GetBoolean(
         // SAFETY: as the caller promises.
         let refs = unsafe { values(vr, n) };
         each(c, refs, Some(()), |_, r, _, _| -> Result<(), FmuError> {
-            Err(FmuError {
-                status: Status::Error,
-                message: format!("fmi2GetBoolean {r}: no Boolean variables"),
-            })
+            Err(error(format!("fmi2GetBoolean {r}: no Boolean variables")))
         })
     })
 }
@@ -443,7 +444,7 @@ pub unsafe extern "C" fn fmi2GetString(
         // SAFETY: as the caller promises.
         let (refs, out) = unsafe { (values(vr, n), values_mut(value, n)) };
         let (Some(refs), Some(out)) = (refs, out) else {
-            return c.report::<()>(Err(FmuError { status: Status::Error, message: NULL_ARGUMENT.into() }));
+            return c.refuse(NULL_ARGUMENT);
         };
         c.strings.clear();
         for r in refs {
@@ -521,10 +522,8 @@ pub unsafe extern "C" fn fmi2SetString(
         let (refs, vals) = unsafe { (values(vr, n), values(value, n)) };
         each(c, refs, vals, |i, r, k, vals| {
             // SAFETY: as the caller promises.
-            let s = unsafe { text(vals[k]) }.ok_or_else(|| FmuError {
-                status: Status::Error,
-                message: format!("fmi2SetString {r}: null or not UTF-8"),
-            })?;
+            let s = unsafe { text(vals[k]) }
+                .ok_or_else(|| error(format!("fmi2SetString {r}: null or not UTF-8")))?;
             i.set_string(r, s)
         })
     })
@@ -545,12 +544,7 @@ pub unsafe extern "C" fn fmi2DoStep(c: *mut c_void, t: f64, h: f64, _no_set_stat
 
 /// A call this FMU does not provide (modelDescription.xml says so): fmi2Error, logged.
 pub(crate) fn unsupported(c: *mut c_void, call: &str) -> c_int {
-    with(c, |c| {
-        c.report::<()>(Err(FmuError {
-            status: Status::Error,
-            message: format!("{call}: not provided by this FMU"),
-        }))
-    })
+    with(c, |c| c.refuse(format!("{call}: not provided by this FMU")))
 }
 
 /// Not provided (canGetAndSetFMUstate = false).
