@@ -66,7 +66,7 @@ fn fmpy_validates_the_fmu_and_runs_it() {
         assert_eq!(v["problems"].as_array().map(Vec::len), Some(0), "FMI {version}: {v}");
         assert_eq!(number(&v, &["rows"]), 501.0);
         assert_eq!(v["finite"], true);
-        // Started at trim (θ ≈ 3.19°, MODEL.md §11) and held it.
+        // Started at trim (θ ≈ 3.19°, docs/model.md §11) and held it.
         let (start, end) = (number(&v, &["theta_start"]), number(&v, &["theta_end"]));
         assert!((start.to_degrees() - 3.19).abs() < 0.05 && (end - start).abs() < 1e-6, "not at trim: {v}");
     }

@@ -1,7 +1,7 @@
 //! Position on the map: the plant's flat-earth NED position about a home point, as geodetic
 //! latitude and longitude on the WGS-84 ellipsoid.
 //!
-//! The plant flies over a flat earth (MODEL.md: inertial frame NED), so the conversion is
+//! The plant flies over a flat earth (docs/model.md §1: NED inertial axes), so the conversion is
 //! the local tangent-plane one, exact at the home point: a north displacement N moves the
 //! latitude by N / R_N (meridian radius of curvature), an east one the longitude by
 //! E / (R_E cos φ₀) (prime-vertical radius). Over the 15 km of a minute's flight at Mach 0.8

@@ -1,4 +1,4 @@
-//! The MAVLink 2 bridge of the flexible GTM (SYSTEM.md "Bridge").
+//! The MAVLink 2 bridge of the flexible GTM (docs/runtime.md §6).
 //!
 //! `gtm-bridge` subscribes to the plant's state and status samples over iceoryx2 and speaks
 //! MAVLink 2 over UDP to a ground station: telemetry decimated from the kHz stream

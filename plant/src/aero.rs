@@ -1,4 +1,4 @@
-//! Quasi-steady strip aerodynamics (MODEL.md §6, Eqs. 27–33 in frame-free form).
+//! Quasi-steady strip aerodynamics (docs/model.md §6, Eqs. 27–33 in frame-free form).
 //!
 //! Each lifting beam is cut into streamwise strips from `strips_from`·L to L. A strip has a
 //! normal n = ±(e_x × eᵢₓ)/|e_x × eᵢₓ| (n·eᵢ_z > 0), chord direction ĉ = e_x, area

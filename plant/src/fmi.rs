@@ -16,7 +16,7 @@
 //! - Outputs: the columns of the plant's log (`sim::log_columns`) but time: position,
 //!   attitude, velocities, rates, air data, load factor, the applied controls, tip deflections
 //!   and root bending moments of the notional GTM's six beams, and the first eight elastic
-//!   modal amplitudes; then the rest of MODEL.md §7's outputs ([`EXTRA_OUTPUTS`]): the centre
+//!   modal amplitudes; then the other outputs of docs/model.md §7 ([`EXTRA_OUTPUTS`]): the centre
 //!   of mass's position and velocity (NED) and the kinetic and strain energies. A data set
 //!   with other beams, or a model with fewer modes, leaves the outputs it lacks at zero.
 

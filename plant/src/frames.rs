@@ -1,4 +1,4 @@
-//! Frames and attitude (MODEL.md §1).
+//! Frames and attitude (docs/model.md §1).
 //!
 //! Inertial axes XYZ are north-east-down; body axes xyz have x forward, y right, z down.
 

@@ -1,7 +1,7 @@
 //! The flexible Generic Transport Model of Tuzcu & Nguyen, "Modeling and Control of Generic
-//! Transport Model", AIAA 2010-2622, as specified by MODEL.md.
+//! Transport Model", AIAA 2010-2622, as documented in docs/model.md.
 //!
-//! Modules follow MODEL.md's sections: [`frames`] (§1), [`data`] (§2, §11), [`structure`]
+//! Modules follow the sections of docs/model.md: [`frames`] (§1), [`data`] (§2, §11), [`structure`]
 //! (§3–5: shape functions, kinematics, mass and stiffness), [`modal`] (§8–9). A [`Model`] is
 //! built once from a data set and never mutated.
 

@@ -1,4 +1,4 @@
-//! Linearization about an equilibrium (MODEL.md §10, Eq. 58), eigenvalues, and static
+//! Linearization about an equilibrium (docs/model.md §10, Eq. 58), eigenvalues, and static
 //! aeroelastic divergence.
 //!
 //! A = ∂g/∂x and B = ∂g/∂u of ẋ = g(x, u) in the [q; V] state of [`crate::dynamics`] by

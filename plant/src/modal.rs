@@ -1,4 +1,4 @@
-//! Vacuum modes (MODEL.md §8, Eqs. 36–38), their description, and the reduced basis (§9).
+//! Vacuum modes (docs/model.md §8, Eqs. 36–38), their description, and the reduced basis (§9).
 //!
 //! At q = 0, V = 0 the linearized free vibration is M₀ q̈ + K q = 0 with K = blockdiag(0₆, K_e).
 //! K x = λ M₀ x is solved by M₀ = L Lᵀ and the symmetric eigenproblem of L⁻¹ K L⁻ᵀ; the

@@ -1,7 +1,7 @@
 //! The immutable aircraft model: data, options and everything precomputed from them.
 //!
 //! A `Model` is built once and never mutated; trim, linearization, modes and the integrators
-//! take it by shared reference (STYLE.md: MuJoCo's mjModel / mjData split).
+//! take it by shared reference (after MuJoCo's mjModel / mjData split).
 
 use std::fmt;
 
@@ -173,7 +173,7 @@ impl Model {
         }
     }
 
-    /// The reduced model on the first `m` elastic vacuum modes (MODEL.md §9): the same
+    /// The reduced model on the first `m` elastic vacuum modes (docs/model.md §9): the same
     /// model in the basis q_e = D_e ζ.
     pub fn reduced(&self, m: usize) -> Result<Self, ModelError> {
         let modes = vacuum_modes(self).map_err(ModelError::Modal)?;
@@ -211,7 +211,7 @@ impl Model {
 }
 
 /// D = Σ_k 2 ζ ω_k (M₀ φ_k)_e (M₀ φ_k)_eᵀ over the elastic vacuum modes: modal damping ζ of
-/// every mode, in the elastic rows (MODEL.md §5).
+/// every mode, in the elastic rows (docs/model.md §5).
 fn modal_damping(model: &Model, zeta: f64) -> Result<DMatrix<f64>, ModelError> {
     let modes = vacuum_modes(model).map_err(ModelError::Modal)?;
     let n_e = model.n_e();

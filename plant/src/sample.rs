@@ -1,9 +1,9 @@
-//! Canonical sample models, shared by tests, benchmarks and documentation (STYLE.md:
+//! Canonical sample models, shared by tests, benchmarks and documentation (after
 //! AeroBeams.jl's SampleModels).
 
 use crate::data::{AeroData, AircraftData, ComponentData, DataError, Section};
 
-/// The notional full-scale GTM shipped with the project (MODEL.md §11).
+/// The notional full-scale GTM shipped with the project (docs/model.md §11).
 pub fn gtm() -> Result<AircraftData, DataError> {
     AircraftData::from_file_or_gtm(None)
 }
@@ -44,7 +44,7 @@ impl UniformBeam {
 }
 
 /// A single uniform beam along the body x axis; build it with `Support::Clamped` for the
-/// cantilever checks of MODEL.md §12.
+/// cantilever checks of docs/model.md §12.
 pub fn uniform_beam(beam: &UniformBeam) -> AircraftData {
     let row = |x: f64| Section {
         x,

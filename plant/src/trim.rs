@@ -1,4 +1,4 @@
-//! Trim in steady level flight (MODEL.md §10, Eqs. 52–63).
+//! Trim in steady level flight (docs/model.md §10, Eqs. 52–63).
 //!
 //! At Mach M and altitude h: v = V_X [cos θ, 0, sin θ], ω = 0, q̇_e = 0, δa = δr = 0. The
 //! unknowns θ, F_e, δe and q_e make F_x = F_z = M_y = 0 and K q_e = Q_e (Eq. 63) hold; F_y,

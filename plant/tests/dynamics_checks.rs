@@ -1,4 +1,4 @@
-//! Dynamics checks of MODEL.md §6, §7, §10, §12: the calibrated trim, symmetry, static
+//! Dynamics checks of docs/model.md §6, §7, §10, §12: the calibrated trim, symmetry, static
 //! divergence of the Goland wing, the linear model and its eigenvalues, sign conventions, and
 //! the consistency of the velocity-form equations of motion.
 

@@ -1,6 +1,6 @@
 //! The Galerkin model against an independent discretization of the same data
 //! (tests/support/hermite_fe.rs: cubic Hermite bending and quadratic Lagrange torsion
-//! elements, sharing no code with the plant library). MODEL.md §12, Galerkin convergence.
+//! elements, sharing no code with the plant library). docs/model.md §12, Galerkin convergence.
 //!
 //! Measured on the notional GTM (32 elements per beam, converged to ~1e-5): at n = 12 the
 //! bending-dominated modes among the first ten elastic ones are within 1 %, the

@@ -103,7 +103,7 @@ fn gtm_elastic_frequencies_converge() {
         }
     }
     let (a, b) = (&table[table.len() - 2], &table[table.len() - 1]);
-    // Reference Galerkin (n = 5) figures of MODEL.md section 11: the converged FE modes 7
+    // Reference Galerkin (n = 5) figures of docs/model.md section 11: the converged FE modes 7
     // (symmetric bending) and 8 (torsion) must lie at or below them, within 1 % and 5 %.
     for (k, galerkin, spread) in [(0, 6.960, 0.01), (1, 7.920, 0.05)] {
         assert!(

@@ -1,4 +1,4 @@
-//! Structural checks of MODEL.md §12 with explicit tolerances: analytic beam and shaft
+//! Structural checks of docs/model.md §12 with explicit tolerances: analytic beam and shaft
 //! frequencies, rigid-body modes, mass properties against an independent sum, invariances,
 //! Galerkin convergence, the calibrated Fig. 3 frequencies, and the mass-matrix algebra.
 

@@ -309,7 +309,7 @@ impl BridgeRates {
     }
 }
 
-/// `[bridge]`: the MAVLink bridge `gtm-bridge` (SYSTEM.md "Bridge").
+/// `[bridge]`: the MAVLink bridge `gtm-bridge` (docs/runtime.md §6).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct BridgeConfig {

@@ -1,6 +1,6 @@
 //! What the GTM co-simulation's processes agree on: the fixed-layout wire types, the iceoryx2
 //! services with their QoS, the checks every received sample passes, and the runtime
-//! configuration shared by the plant and the controllers (SYSTEM.md).
+//! configuration shared by the plant and the controllers (docs/runtime.md).
 
 pub mod check;
 pub mod config;

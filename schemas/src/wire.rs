@@ -1,4 +1,4 @@
-//! The fixed-layout samples the processes exchange (SYSTEM.md "Wire types").
+//! The fixed-layout samples the processes exchange (docs/runtime.md §2).
 //!
 //! Every type is `#[repr(C)]`, self-contained (no pointers, no `Drop`), padded explicitly and
 //! asserted at compile time. iceoryx2 checks only the type name, size and alignment when a

@@ -68,7 +68,7 @@ impl ConditionArgs {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Vacuum modes (MODEL.md §8): mass properties and a table of the first modes.
+    /// Vacuum modes (docs/model.md §8): mass properties and a table of the first modes.
     Modes {
         #[command(flatten)]
         model: ModelArgs,
@@ -82,7 +82,7 @@ enum Command {
         #[arg(long, value_name = "FILE.svg")]
         plot: Option<PathBuf>,
     },
-    /// Trim in steady level flight (MODEL.md §10).
+    /// Trim in steady level flight (docs/model.md §10).
     Trim {
         #[command(flatten)]
         condition: ConditionArgs,

@@ -1,7 +1,7 @@
-//! Aircraft data sets (MODEL.md §2, §11): typed structures, loading from JSON, validation.
+//! Aircraft data sets (docs/model.md §2, §11): typed structures, loading from JSON, validation.
 //!
 //! A data set describes the aircraft as beams ("components"). Every number is SI. The JSON
-//! field names are the ones of MODEL.md §11 and are what error messages quote, so a user can
+//! field names are the ones of docs/model.md §11 and are what error messages quote, so a user can
 //! find the offending entry in the file.
 
 mod fault;
@@ -14,7 +14,7 @@ use std::path::Path;
 pub use fault::{AircraftFault, FaultError};
 pub use reader::parse_aircraft;
 
-/// The notional full-scale GTM shipped with the project (MODEL.md §11), embedded in the binary.
+/// The notional full-scale GTM shipped with the project (docs/model.md §11), embedded in the binary.
 pub const GTM_NOTIONAL_JSON: &str = include_str!("../../data/gtm_notional.json");
 /// The source name used in errors about the embedded data set.
 pub const GTM_NOTIONAL_SOURCE: &str = "gtm_notional.json (embedded)";
@@ -28,7 +28,7 @@ pub struct AircraftData {
     pub units: Option<String>,
     /// The nominal flight condition of the data set (trim point), if it states one.
     pub flight_condition: Option<FlightCondition>,
-    /// The beams, in the order that fixes the elastic coordinates (MODEL.md §3, Eq. 11).
+    /// The beams, in the order that fixes the elastic coordinates (docs/model.md §3, Eq. 11).
     pub components: Vec<ComponentData>,
 }
 
@@ -41,7 +41,7 @@ pub struct FlightCondition {
     pub altitude_m: f64,
 }
 
-/// One beam: fuselage, a wing half, a stabilizer half or the fin (MODEL.md §2).
+/// One beam: fuselage, a wing half, a stabilizer half or the fin (docs/model.md §2).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ComponentData {
     /// Unique name; children refer to their parent by it.
@@ -100,7 +100,7 @@ pub struct LumpedMass {
     pub thrust_share: f64,
 }
 
-/// Quasi-steady strip aerodynamics of a lifting beam (MODEL.md §6).
+/// Quasi-steady strip aerodynamics of a lifting beam (docs/model.md §6).
 #[derive(Clone, Debug, PartialEq)]
 pub struct AeroData {
     /// Section lift-curve slope, 1/rad (tails include their downwash factor).
@@ -157,7 +157,7 @@ pub struct ControlSurface {
     pub cl_delta: f64,
 }
 
-/// The control inputs u = [F_e, δa, δe, δr] that act on surfaces (MODEL.md §6).
+/// The control inputs u = [F_e, δa, δe, δr] that act on surfaces (docs/model.md §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ControlInput {
     /// δa, positive rolls right.

@@ -1,4 +1,4 @@
-//! Equations of motion (MODEL.md §7, Eq. 35): the one right-hand side that trim,
+//! Equations of motion (docs/model.md §7, Eq. 35): the one right-hand side that trim,
 //! linearization and the integrators all drive.
 //!
 //! State x = [R, Θ, q_e, v, ω, q̇_e] (2N numbers, N = 6 + N_e): inertial position R (NED, m),
@@ -94,7 +94,7 @@ impl StateLayout {
     }
 }
 
-/// The control inputs u = [F_e, δa, δe, δr] (MODEL.md §6).
+/// The control inputs u = [F_e, δa, δe, δr] (docs/model.md §6).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Controls {
     /// Total thrust F_e along body x, N.
@@ -442,7 +442,7 @@ pub fn force_balance(
     Ok(())
 }
 
-/// ẋ = g(x, u, t): the equations of motion of MODEL.md §7 (Eq. 35).
+/// ẋ = g(x, u, t): the equations of motion of docs/model.md §7 (Eq. 35).
 pub fn rhs(
     model: &Model,
     x: &DVector<f64>,

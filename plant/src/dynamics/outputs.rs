@@ -1,4 +1,4 @@
-//! Derived outputs a user expects (MODEL.md §7): CG motion, air data, load factor, elastic
+//! Derived outputs a user expects (docs/model.md §7): CG motion, air data, load factor, elastic
 //! deflections and loads, energy.
 
 use nalgebra::{DVector, Vector3};

@@ -1,6 +1,5 @@
-//! The command gate: which received commands may reach the integrator (SYSTEM.md "Controller
-//! authority and swap"). Every command is judged before use; a refused one is counted by kind
-//! and dropped.
+//! The command gate: which received commands may reach the integrator (docs/runtime.md §5).
+//! Every command is judged before use; a refused one is counted by kind and dropped.
 //!
 //! Authority goes to the largest (epoch, controller id) seen: a controller claims it with the
 //! holder's epoch + 1, and two simultaneous claims with the same epoch resolve to the larger

@@ -1,4 +1,4 @@
-//! Point kinematics, first order in the elastic coordinates (MODEL.md §4, Eqs. 7–8).
+//! Point kinematics, first order in the elastic coordinates (docs/model.md §4, Eqs. 7–8).
 //!
 //! Every material point has body-frame position p = p₀ + P q_e and section rotation
 //! θ_s = G q_e with constant P, G (3 × N_e). Its velocity is J_P V, J_P = [I₃, −[p]×, P], and

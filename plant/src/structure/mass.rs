@@ -1,4 +1,4 @@
-//! Kinetic energy: the mass matrix M(q_e) and ∂T/∂q_e (MODEL.md §5, Eqs. 12–15, 35).
+//! Kinetic energy: the mass matrix M(q_e) and ∂T/∂q_e (docs/model.md §5, Eqs. 12–15, 35).
 //!
 //! T = ½ Vᵀ M(q_e) V, M = Σ ( m J_Pᵀ J_P + Ĝᵀ I_P Ĝ ) over the mass points. Only the
 //! −[p]× terms depend on q_e (p = p₀ + P q_e), so M is at most quadratic in q_e and its parts

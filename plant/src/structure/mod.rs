@@ -1,4 +1,4 @@
-//! The structural model (MODEL.md §2–5): beams, shape functions, kinematics, mass and stiffness.
+//! The structural model (docs/model.md §2–5): beams, shape functions, kinematics, mass and stiffness.
 
 pub mod kinematics;
 pub mod mass;

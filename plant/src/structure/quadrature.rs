@@ -1,4 +1,4 @@
-//! Piecewise Gauss–Legendre quadrature along a beam (MODEL.md §5).
+//! Piecewise Gauss–Legendre quadrature along a beam (docs/model.md §5).
 
 use std::f64::consts::PI;
 

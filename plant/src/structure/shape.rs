@@ -1,4 +1,4 @@
-//! Shape functions of the Galerkin discretization (MODEL.md §3, Eq. 5).
+//! Shape functions of the Galerkin discretization (docs/model.md §3, Eq. 5).
 //!
 //! Bending: eigenfunctions of the uniform clamped-free beam,
 //! U_j = cosh βx − cos βx − σ_j (sinh βx − sin βx), σ_j = (cosh βL + cos βL)/(sinh βL + sin βL).
@@ -14,7 +14,7 @@ use std::f64::consts::{FRAC_PI_2, SQRT_2};
 /// The largest number of shape functions per displacement supported.
 pub const MAX_SHAPE_FUNCTIONS: usize = 12;
 
-/// Tabulated roots β_jL of cos βL cosh βL = −1 (MODEL.md §3), used as Newton starting points.
+/// Tabulated roots β_jL of cos βL cosh βL = −1 (docs/model.md §3), used as Newton starting points.
 const CLAMPED_FREE_ROOTS: [f64; 5] = [1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349, 14.1371683910];
 
 /// β_jL of the j-th (1-based) clamped-free beam mode: the j-th root of cos z cosh z + 1 = 0,

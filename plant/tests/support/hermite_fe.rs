@@ -1,5 +1,5 @@
 //! Independent finite-element reference for the vacuum (free-vibration) modes of the
-//! flexible aircraft described in `spec/MODEL.md` (sections 1-5 and 8).
+//! flexible aircraft described in `docs/model.md` (sections 1-5 and 8).
 //!
 //! It shares no code with the Galerkin implementation it cross-checks: it reads the
 //! data set's JSON itself and discretizes every beam with finite elements.
