@@ -8,7 +8,8 @@
 //!
 //! It flies `GTM_SOAK_S` simulated seconds (whole seconds; default 600: ten minutes of
 //! flight, 600 000 exchanges) with `gtm-plant --mode lockstep` and a baseline
-//! `gtm-controller`; a shorter soak is `GTM_SOAK_S=30 cargo test …`. Lockstep runs as fast as
+//! `gtm-controller`; a shorter soak is `GTM_SOAK_S=30 cargo test …`, and `GTM_SOAK_N` picks the
+//! model order (default 5; `GTM_SOAK_N=12` flies the converged one). Lockstep runs as fast as
 //! the two processes answer each other, several times real time (4–9× on a 2-core VM, so the
 //! default flight takes one to three minutes of wall time; `GTM_SOAK_S=5400` keeps them busy
 //! for about ten).
@@ -31,13 +32,14 @@ use std::time::{Duration, Instant};
 
 use system_tests::{bin, exclusive, json, number, prefix, scenario, scratch_dir};
 
-/// A trimmed flight with a 0.5° elevator doublet; the log at 1 Hz to keep it small.
-fn soak_scenario(duration: f64) -> String {
+/// A trimmed flight of the model of order `n` with a 0.5° elevator doublet; the log at 1 Hz to
+/// keep it small.
+fn soak_scenario(duration: f64, n: u32) -> String {
     format!(
         r#"name = "soak"
 duration_s = {duration}
 [model]
-n = 5
+n = {n}
 [output]
 log_rate_hz = 1.0
 [[input]]
@@ -145,11 +147,14 @@ fn a_long_lockstep_flight_loses_no_sample_and_its_memory_stays_flat() {
         let whole: u32 = s.parse().ok().filter(|d| *d >= 5).expect("GTM_SOAK_S: whole seconds, at least 5");
         f64::from(whole)
     });
+    let n: u32 = std::env::var("GTM_SOAK_N").ok().map_or(5, |s| {
+        s.parse().ok().filter(|n| (1..=12).contains(n)).expect("GTM_SOAK_N: the model order, 1 to 12")
+    });
     let steps = (duration * 1e3).round();
     let every = Duration::from_secs_f64((duration / 300.0).clamp(0.25, 2.0));
-    println!("soak: {duration} s of flight ({steps} lockstep exchanges), RSS sampled every {every:?}");
+    println!("soak: {duration} s of flight at n = {n} ({steps} lockstep exchanges), RSS sampled every {every:?}");
     let dir = scratch_dir("soak");
-    let path = scenario(&dir, "scenario.toml", &soak_scenario(duration));
+    let path = scenario(&dir, "scenario.toml", &soak_scenario(duration, n));
     let p = prefix("soak");
     let (s, d) = (path.to_str().unwrap(), dir.to_str().unwrap());
     let common = ["--scenario", s, "--prefix", &p, "--out", d, "--quiet"];

@@ -119,17 +119,6 @@ pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
 /// period late. Real-time bounds are stated against it, so that a noisy host (a VM whose
 /// vCPUs stall for tens of milliseconds) is told apart from a slow plant.
 pub fn machine_miss_ratio(periods: u32) -> f64 {
-    let period = Duration::from_millis(1);
-    let start = Instant::now();
-    let mut missed = 0;
-    for k in 1..=periods {
-        let deadline = start + period * k;
-        if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-        if Instant::now().saturating_duration_since(deadline) > period / 2 {
-            missed += 1;
-        }
-    }
-    f64::from(missed) / f64::from(periods)
+    let never = std::sync::atomic::AtomicBool::new(false);
+    schemas::timing::bare_sleep_loop(Duration::from_millis(1), u64::from(periods), &never).miss_ratio()
 }

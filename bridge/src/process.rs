@@ -104,7 +104,7 @@ pub fn main() -> ExitCode {
 /// The configuration in force: the scenario's `[bridge]` with the command line's overrides.
 pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]), BridgeError> {
     let (scenario, _, _) =
-        load_flight(args.scenario.as_deref()).map_err(|e| BridgeError::Setup(e.to_string()))?;
+        load_flight(args.scenario.as_deref(), None).map_err(|e| BridgeError::Setup(e.to_string()))?;
     let mut config = scenario.bridge.clone();
     if let Some(g) = &args.gcs {
         config.gcs = g.clone();

@@ -44,6 +44,9 @@ pub struct ControllerArgs {
     /// flight when absent.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Model order of the plant it designs for, 1–12 (the scenario's `[model] n` when absent).
+    #[arg(long)]
+    pub n: Option<usize>,
     /// iceoryx2 domain (the plant's).
     #[arg(long, default_value = "gtm")]
     pub prefix: String,
@@ -192,7 +195,7 @@ pub const LOG_COLUMNS: [&str; LOG_WIDTH] = [
 
 fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     let (scenario, source, _) =
-        load_flight(args.scenario.as_deref()).map_err(|e| ControllerError::Setup(e.to_string()))?;
+        load_flight(args.scenario.as_deref(), args.n).map_err(|e| ControllerError::Setup(e.to_string()))?;
     let law = args.law.unwrap_or(scenario.controller.law);
     let id = args.id.unwrap_or(std::process::id()).max(1);
     if args.id == Some(0) {

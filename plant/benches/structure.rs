@@ -12,6 +12,7 @@ use support::median_time;
 
 use nalgebra::{DMatrix, DVector};
 use plant::modal::vacuum_modes;
+use plant::structure::mass::MassTerms;
 use plant::{sample, Model, ModelOptions};
 
 fn micros(d: Duration) -> f64 {
@@ -35,7 +36,12 @@ fn main() {
         let q = DVector::from_fn(model.n_e(), |i, _| 1e-2 * ((i as f64) * 0.37).sin());
         let velocity = DVector::from_fn(model.n_dof(), |i, _| ((i as f64) * 0.11).cos());
         let mut m = DMatrix::zeros(model.n_dof(), model.n_dof());
-        let eval = median_time(budget, || model.structure.mass.eval_into(black_box(&q), &mut m));
+        let mut terms = MassTerms::new(model.n_e());
+        let q_dot = DVector::zeros(model.n_e());
+        let eval = median_time(budget, || {
+            model.structure.mass.terms_into(black_box(&q), &q_dot, &mut terms);
+            model.structure.mass.assemble_into(&terms, &mut m);
+        });
         let direct = median_time(budget, || {
             black_box(model.structure.mass_points.kinetic_terms_direct(black_box(&q), &velocity));
         });

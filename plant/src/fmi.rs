@@ -255,9 +255,9 @@ pub fn variables() -> Vec<Variable> {
             "elastic_substeps",
             vr::ELASTIC_SUBSTEPS,
             Parameter,
-            Start::Integer(4),
+            Start::Integer(crate::integrate::DEFAULT_ELASTIC_SUBSTEPS as i32),
             "",
-            "Elastic sub-steps per macro step, at least (raised until the stiffest mode turns by 1 rad at most)",
+            "Elastic sub-steps per macro step (the elastic modes are propagated exactly; each sub-step re-evaluates the drift of their aerodynamic feedback)",
         ),
         var(
             "data_file",

@@ -1,6 +1,17 @@
 //! Small dense kernels the hot paths need without allocating.
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, ColMut, ColRef, MatRef, Par};
 use nalgebra::{DMatrix, DVector};
+
+/// y ← A x (`y` and `x` as slices of A's row and column counts), by faer's kernels on the
+/// matrix's column-major storage: no allocation.
+pub fn matvec_into(y: &mut [f64], a: &DMatrix<f64>, x: &[f64]) {
+    let a = MatRef::from_column_major_slice(a.as_slice(), a.nrows(), a.ncols());
+    let x = ColRef::from_slice(x);
+    let y = ColMut::from_slice_mut(y);
+    matmul(y.as_mat_mut(), Accum::Replace, a, x.as_mat(), 1.0, Par::Seq);
+}
 
 /// Factors the symmetric positive definite `a` in place (lower triangle becomes L, a = L Lᵀ).
 /// Returns `false` when `a` is not positive definite.

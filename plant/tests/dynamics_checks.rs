@@ -14,6 +14,7 @@ use plant::frames::{direction_cosines, STANDARD_GRAVITY};
 use plant::integrate::Rk4;
 use plant::linear::{divergence_dynamic_pressure, eigenvalues, linearize, Eigenvalue, LinearModel};
 use plant::modal::mirror_map;
+use plant::structure::mass::MassTerms;
 use plant::structure::quadrature::QuadratureOptions;
 use plant::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
 use plant::{sample, Model, ModelOptions, Support};
@@ -293,13 +294,15 @@ fn mass_rate_term_is_the_derivative_of_the_mass_matrix() {
     let (v, omega) = (v_all.fixed_rows::<3>(0).into_owned(), v_all.fixed_rows::<3>(3).into_owned());
     let q_dot = v_all.rows(6, model.n_e()).into_owned();
     let mut m_dot_v = DVector::zeros(model.n_dof());
-    mass.rate_times_velocity(&q, &v, &omega, &q_dot, &mut m_dot_v);
+    let mut terms = MassTerms::new(model.n_e());
+    mass.terms_into(&q, &q_dot, &mut terms);
+    mass.rate_times_velocity(&terms, &v, &omega, &mut m_dot_v);
     let h = 1e-4; // M is quadratic in q: central differences are exact to round-off
     let fd: DMatrix<f64> = (mass.eval(&(&q + &q_dot * h)) - mass.eval(&(&q - &q_dot * h))) / (2.0 * h);
     let expected = fd * &v_all;
     assert!((&m_dot_v - &expected).amax() < 1e-8 * expected.amax(), "ṀV differs");
     let mut gradient = DVector::zeros(model.n_e());
-    mass.kinetic_gradient(&q, &v, &omega, &q_dot, &mut gradient);
+    mass.kinetic_gradient(&terms, &v, &omega, &mut gradient);
     let power = v_all.dot(&m_dot_v);
     assert!((power - 2.0 * q_dot.dot(&gradient)).abs() < 1e-10 * power.abs(), "VᵀṀV = 2 q̇ᵀ∂T/∂q");
 }

@@ -4,7 +4,7 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{Complex, DMatrix, DVector, Vector3};
 use plant::dynamics::{Controls, Environment, StateLayout};
 use plant::frames::direction_cosines;
 use plant::integrate::{DormandPrince, MultiRate, MultiRateOptions, Rk4, Tolerances};
@@ -215,7 +215,7 @@ fn multirate_converges_to_the_reference() {
     println!("{:>9} {:>3} {:>12} {:>12}", "rate [Hz]", "r", "|dtheta|", "max |dq_e|");
     let mut table = Vec::new();
     for rate in [1000.0, 2000.0] {
-        for r in [4, 8, 16] {
+        for r in [1, 4, 16] {
             let options = MultiRateOptions {
                 coupling_rate_hz: rate,
                 elastic_substeps: r,
@@ -238,17 +238,20 @@ fn multirate_converges_to_the_reference() {
         }
     }
     let at = |rate: f64, r: usize| table.iter().find(|e| e.0 == rate && e.1 == r).copied().unwrap();
-    // The elastic coordinates converge monotonically in both r and the coupling rate.
-    for r in [4, 8, 16] {
-        assert!(at(2000.0, r).3 < at(1000.0, r).3, "r = {r}: no gain from 1 to 2 kHz");
+    // The elastic coordinates converge with the coupling rate, at second order or better.
+    for r in [1, 4, 16] {
+        assert!(at(2000.0, r).3 < at(1000.0, r).3 / 3.0, "r = {r}: no second-order gain from 1 to 2 kHz");
     }
+    // The elastic block is propagated exactly, so the sub-steps, which only re-evaluate the drift
+    // of the aeroelastic feedback from its reference condition, change the error by less than
+    // 1 %: the coupling rate sets it.
     for rate in [1000.0, 2000.0] {
-        for (r0, r1) in [(4, 8), (8, 16)] {
-            assert!(at(rate, r1).3 < at(rate, r0).3, "{rate} Hz: no gain from r = {r0} to {r1}");
+        for r in [4, 16] {
+            let (one, more) = (at(rate, 1).3, at(rate, r).3);
+            assert!((more - one).abs() < 0.01 * one, "{rate} Hz: r = {r} gives {more}, r = 1 {one}");
         }
     }
-    // The attitude error is already small (it is set by the rigid body's multistep formula, not
-    // by the sub-steps).
+    // The attitude error is already small (it is set by the rigid body's multistep formula).
     assert!(table.iter().all(|e| e.2 < 1e-6), "theta errors above 1e-6 rad");
 }
 
@@ -330,67 +333,311 @@ fn multirate_refuses_bad_options() {
     }
 }
 
-/// The stiffest retained mode (2051 Hz at n = 5) must lose its energy at the rate of its
-/// aerodynamic damping (the linear model's eigenvalue) times what the held feedback keeps of
-/// it, not gain it: the aeroelastic
-/// feedback held over an elastic sub-step keeps only sin(ω h)/(ω h) of a mode's damping, which
-/// turns negative beyond ω h = π (at the old fixed 4 sub-steps, ω h = 3.22, and the mode grew by
-/// e^(0.045 t)). The integrator raises the sub-steps until ω h ≤ 1 rad.
+/// An eigenvalue of the linear model with its right and left eigenvectors.
+struct Eigenpair {
+    value: Complex<f64>,
+    right: DVector<Complex<f64>>,
+    left: DVector<Complex<f64>>,
+}
+
+/// The diagonal d of Osborne's balancing: D⁻¹ A D has rows and columns of equal norms. The
+/// state mixes metres, radians and their rates over five decades of frequency; without it the
+/// rounding of a factorization mixes the zero eigenvalues into the stiff modes' eigenvectors.
+fn balancing(a: &DMatrix<f64>) -> DVector<f64> {
+    let n = a.nrows();
+    let mut d = DVector::from_element(n, 1.0);
+    for _ in 0..50 {
+        for i in 0..n {
+            let column: f64 = (0..n).filter(|&k| k != i).map(|k| (a[(k, i)] * d[i] / d[k]).abs()).sum();
+            let row: f64 = (0..n).filter(|&k| k != i).map(|k| (a[(i, k)] * d[k] / d[i]).abs()).sum();
+            if column > 0.0 && row > 0.0 {
+                d[i] *= (row / column).sqrt();
+            }
+        }
+    }
+    d
+}
+
+/// Right and left eigenvectors of `value` by inverse iteration on the balanced D⁻¹ A D − λ I
+/// and its transpose (complex; the shift is moved off λ by 10⁻⁹ |λ| so that the factorization
+/// is regular), mapped back to A: v = D v_B, w = D⁻¹ w_B.
+fn eigenpair(a: &DMatrix<f64>, value: Complex<f64>) -> Eigenpair {
+    let n = a.nrows();
+    let d = balancing(a);
+    let shift = value * (1.0 + 1e-9);
+    let inverse_iteration = |transpose: bool| {
+        let m = DMatrix::from_fn(n, n, |i, j| {
+            let b = a[(i, j)] * d[j] / d[i];
+            let (i2, j2) = if transpose { (j, i) } else { (i, j) };
+            let entry = if transpose { a[(i2, j2)] * d[j2] / d[i2] } else { b };
+            Complex::new(entry, 0.0) - if i == j { shift } else { Complex::new(0.0, 0.0) }
+        });
+        let lu = m.lu();
+        let mut y = DVector::from_fn(n, |i, _| Complex::new(1.0 + 0.1 * i as f64, 0.3));
+        for _ in 0..3 {
+            y = lu.solve(&y).expect("regular shift");
+            let scale = y.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            y /= Complex::new(scale, 0.0);
+        }
+        y
+    };
+    let right = inverse_iteration(false).component_mul(&d.map(|x| Complex::new(x, 0.0)));
+    // wᴴ A = λ wᴴ: w̄ is a right eigenvector of Aᵀ.
+    let left = inverse_iteration(true).component_div(&d.map(|x| Complex::new(x, 0.0))).map(|z| z.conj());
+    Eigenpair { value, right, left }
+}
+
+/// The eigenvalue the integrator gives the mode: displaced from trim along the real part of
+/// its right eigenvector (elastic amplitude 10 µm), flown open loop, its modal amplitude
+/// c_k = wᴴ (x_k − x_trim) read from the integrator's state at every macro step. The decay rate
+/// is the slope of ln |c_k|; the frequency comes from the mean phase advance per step, whose
+/// multiple of 2π (the samples alias modes above 500 Hz) is the one nearest the linear model's.
+fn integrated_eigenvalue(
+    model: &Model,
+    t: &Trim,
+    mode: &Eigenpair,
+    options: MultiRateOptions,
+    duration_s: f64,
+) -> Complex<f64> {
+    let layout = StateLayout::of(model);
+    let n_e = layout.n_e;
+    let re: DVector<f64> = mode.right.map(|z| z.re);
+    let scale = 1e-5 / re.rows(StateLayout::ELASTIC, n_e).amax();
+    let x0 = &t.state + &re * scale;
+    let env = Environment::default();
+    let h = 1.0 / options.coupling_rate_hz;
+    let mut m = MultiRate::new(model, &x0, &t.controls, &env, options).unwrap();
+    let steps = (duration_s / h).round() as usize;
+    let mut amplitudes = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        m.step(model, &t.controls, &env).unwrap();
+        let mut dx = m.state() - &t.state;
+        // Nothing depends on X and Y: the left eigenvector of λ ≠ 0 has no part along them.
+        dx[0] = 0.0;
+        dx[1] = 0.0;
+        amplitudes.push(mode.left.iter().zip(dx.iter()).map(|(w, d)| w.conj() * d).sum::<Complex<f64>>());
+    }
+    let skip = 5;
+    let samples: Vec<(f64, f64)> =
+        amplitudes.iter().enumerate().skip(skip).map(|(k, c)| ((k + 1) as f64 * h, c.norm().ln())).collect();
+    let count = samples.len() as f64;
+    let (mean_t, mean_y) =
+        (samples.iter().map(|s| s.0).sum::<f64>() / count, samples.iter().map(|s| s.1).sum::<f64>() / count);
+    let slope = samples.iter().map(|(t, y)| (t - mean_t) * (y - mean_y)).sum::<f64>()
+        / samples.iter().map(|(t, _)| (t - mean_t).powi(2)).sum::<f64>();
+    let advance: Complex<f64> =
+        amplitudes.windows(2).skip(skip).map(|w| w[1] * w[0].conj() / (w[1].norm() * w[0].norm())).sum();
+    let aliased = advance.arg() / h;
+    let turns = ((mode.value.im - aliased) * h / TAU).round();
+    Complex::new(slope, aliased + turns * TAU / h)
+}
+
+/// Every elastic mode rings at the frequency and decays at the rate of its eigenvalue in the
+/// linear model (`gtm linearize`), at the default 1 kHz and one elastic sub-step, whatever its
+/// ω h: the first ten elastic modes and the stiffest (11 138 Hz at n = 12, ω H = 70 rad).
+/// Before the exact propagation, the aeroelastic feedback held over a sub-step kept only
+/// sin(ω h)/(ω h) of a mode's damping and fed the modes beyond ω h = π.
 #[test]
-fn stiffest_mode_decays_at_its_aerodynamic_rate() {
+fn elastic_modes_decay_and_ring_at_their_eigenvalues() {
+    let options = MultiRateOptions { elastic_substeps: 1, ..MultiRateOptions::default() };
+    println!("{:>3} {:>5} {:>12} {:>12} {:>10} {:>12} {:>12} {:>9}", "n", "mode", "vacuum [Hz]", "sigma lin", "sigma sim", "err sigma", "f lin [Hz]", "err f");
+    let mut worst = (0.0_f64, 0.0_f64);
+    for n in [1, 5, 8, 12] {
+        let model = gtm(n);
+        let t = trimmed(&model);
+        let lin = linearize(&model, &t.state, &t.controls, &Environment::default(), 1e-6).unwrap();
+        let eigen: Vec<Complex<f64>> =
+            plant::linear::eigenvalues(&lin.a).unwrap().iter().map(|e| e.value).filter(|v| v.im > 1.0).collect();
+        let modes = plant::modal::vacuum_modes(&model).unwrap();
+        let elastic = modes.omega_squared.len() - 6;
+        let mut used = vec![false; eigen.len()];
+        for j in (0..10.min(elastic)).chain([elastic - 1]) {
+            let omega = modes.omega_squared[6 + j].sqrt();
+            let (index, value) = eigen
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !used[*i])
+                .min_by(|a, b| (a.1 - Complex::new(0.0, omega)).norm().total_cmp(&(b.1 - Complex::new(0.0, omega)).norm()))
+                .unwrap();
+            used[index] = true;
+            let mode = eigenpair(&lin.a, *value);
+            let duration = (1.0 / value.re.abs()).clamp(0.3, 2.0);
+            let measured = integrated_eigenvalue(&model, &t, &mode, options, duration);
+            let (err_sigma, err_f) = ((measured.re - value.re) / value.re, (measured.im - value.im) / value.im);
+            println!(
+                "{n:>3} {:>5} {:>12.2} {:>12.4} {:>10.4} {:>11.3}% {:>12.2} {:>8.4}%",
+                7 + j,
+                omega / TAU,
+                value.re,
+                measured.re,
+                100.0 * err_sigma,
+                value.im / TAU,
+                100.0 * err_f
+            );
+            assert!(value.re < 0.0, "n = {n}, mode {}: the linear model says it is unstable ({value})", 7 + j);
+            assert!(err_sigma.abs() < 0.02, "n = {n}, mode {}: decays at {} 1/s, eigenvalue {value}", 7 + j, measured.re);
+            assert!(err_f.abs() < 0.005, "n = {n}, mode {}: rings at {} rad/s, eigenvalue {value}", 7 + j, measured.im);
+            worst = (worst.0.max(err_sigma.abs()), worst.1.max(err_f.abs()));
+        }
+    }
+    println!("largest errors: decay rate {:.3} %, frequency {:.4} %", 100.0 * worst.0, 100.0 * worst.1);
+}
+
+/// Beyond the flutter boundary the simulation grows at the rate of the unstable eigenvalue.
+/// The sample: the notional GTM with the torsional stiffness GJ of both wings at 1 % (EI
+/// unchanged), at the paper's trim point (Mach 0.8, 9144 m), where one wing bending–torsion
+/// pair flutters (7.09 Hz, growing at 1.48 1/s) and nothing else is unstable.
+#[test]
+fn a_fluttering_wing_grows_at_its_unstable_eigenvalue() {
+    let mut data = sample::gtm().unwrap();
+    for wing in data.components.iter_mut().filter(|c| c.name.ends_with("_wing")) {
+        for section in wing.sections.iter_mut() {
+            section.gj *= 0.01;
+        }
+    }
+    let model = Model::build(data, ModelOptions::with_n(5)).unwrap();
+    let t = trimmed(&model);
+    let lin = linearize(&model, &t.state, &t.controls, &Environment::default(), 1e-6).unwrap();
+    let eigen = plant::linear::eigenvalues(&lin.a).unwrap();
+    let unstable: Vec<Complex<f64>> = eigen.iter().map(|e| e.value).filter(|v| v.re > 1e-3).collect();
+    assert!(
+        unstable.len() == 2 && unstable.iter().all(|v| v.im.abs() > TAU),
+        "expected one fluttering pair and nothing else unstable: {unstable:?}"
+    );
+    let value = unstable.iter().find(|v| v.im > 0.0).copied().unwrap();
+    let mode = eigenpair(&lin.a, value);
+    let measured = integrated_eigenvalue(&model, &t, &mode, MultiRateOptions::default(), 2.0 / value.re);
+    let error = (measured.re - value.re) / value.re;
+    println!(
+        "flutter at {:.3} Hz: the eigenvalue grows at {:.4} 1/s, the simulation at {:.4} 1/s ({:+.3} %), rings at {:.3} Hz",
+        value.im / TAU,
+        value.re,
+        measured.re,
+        100.0 * error,
+        measured.im / TAU
+    );
+    assert!(error.abs() < 0.05, "flutter at {value}: the simulation grows at {}", measured.re);
+    assert!(((measured.im - value.im) / value.im).abs() < 0.005);
+}
+
+/// Ten minutes of open-loop flight from a trim disturbed in every elastic mode: every modal
+/// amplitude decays, none grows (the old held-feedback scheme fed the stiffest mode at
+/// e^(0.045 t), a factor of 10¹¹ in 600 s), at n = 5 and at n = 12.
+#[test]
+fn ten_minutes_open_loop_stay_bounded() {
+    for n in [5, 12] {
+        let model = gtm(n);
+        let t = trimmed(&model);
+        let env = Environment::default();
+        let layout = StateLayout::of(&model);
+        let n_e = layout.n_e;
+        let modes = plant::modal::vacuum_modes(&model).unwrap();
+        let mut x0 = t.state.clone();
+        for k in 0..n_e {
+            x0.rows_mut(StateLayout::ELASTIC, n_e).axpy(1e-4, &modes.elastic_part(6 + k), 1.0);
+        }
+        let d = modes.shapes.view((6, 6), (n_e, n_e)).into_owned().lu();
+        let trim_shape = t.state.rows(StateLayout::ELASTIC, n_e).into_owned();
+        let mut m = MultiRate::new(&model, &x0, &t.controls, &env, MultiRateOptions::default()).unwrap();
+        let window = 10_000;
+        let minute = 60_000;
+        let (mut first, mut last) = (vec![0.0_f64; n_e], vec![0.0_f64; n_e]);
+        let steps = 10 * minute;
+        let start = std::time::Instant::now();
+        for k in 0..steps {
+            m.step(&model, &t.controls, &env).unwrap();
+            let into = if k < window {
+                &mut first
+            } else if k >= steps - window {
+                &mut last
+            } else {
+                continue;
+            };
+            let eta = d.solve(&(m.state().rows(StateLayout::ELASTIC, n_e) - &trim_shape)).unwrap();
+            for (peak, e) in into.iter_mut().zip(eta.iter()) {
+                *peak = peak.max(e.abs());
+            }
+        }
+        let growth = first.iter().zip(&last).map(|(a, b)| b / a).fold(0.0, f64::max);
+        println!(
+            "n = {n}: 600 s in {:.1} s; largest modal amplitude over the last 10 s / first 10 s: {growth:.2e}; theta {:.6} rad (trim {:.6})",
+            start.elapsed().as_secs_f64(),
+            m.state()[4],
+            t.theta_rad
+        );
+        assert!(m.state().iter().all(|v| v.is_finite()));
+        assert!(growth < 1.0, "n = {n}: a modal amplitude grew by {growth}");
+    }
+}
+
+/// The integrator's applied force (what the plant publishes as specific force and load factor,
+/// without a force balance of its own) equals the force balance's at the state it reaches: to
+/// round-off at trim, and through an elevator doublet to 5·10⁻⁵ of the weight (the resultant
+/// itself is zero at trim). What is left is the rigid part of the predicted state, whose
+/// impulse differs from the propagated one by O(H²).
+#[test]
+fn applied_force_is_that_of_the_state() {
     let model = gtm(5);
     let t = trimmed(&model);
     let env = Environment::default();
-    let layout = StateLayout::of(&model);
-    let (n, n_e) = (layout.n_dof(), layout.n_e);
-    let modes = plant::modal::vacuum_modes(&model).unwrap();
-    let last = n - 1;
-    let omega = modes.omega_squared[last].sqrt();
-    let lin = linearize(&model, &t.state, &t.controls, &env, 1e-6).unwrap();
-    let sigma = plant::linear::eigenvalues(&lin.a)
-        .unwrap()
-        .iter()
-        .min_by(|a, b| (a.value.im.abs() - omega).abs().total_cmp(&(b.value.im.abs() - omega).abs()))
-        .unwrap()
-        .value
-        .re;
-    // Displace the mode by η = 1e-3 (√kg·m): its elastic part in q_e.
-    let mut x0 = t.state.clone();
-    x0.rows_mut(StateLayout::ELASTIC, n_e).axpy(1e-3, &modes.elastic_part(last), 1.0);
-    let options = MultiRateOptions::default();
-    let m = MultiRate::new(&model, &x0, &t.controls, &env, options).unwrap();
-    let (_, omega_h) = m.stiffest_omega_h();
+    let mut m = MultiRate::new(&model, &t.state, &t.controls, &env, MultiRateOptions::default()).unwrap();
+    let mut scratch = plant::dynamics::Scratch::new(&model);
+    let weight = model.structure.mass.total_mass() * plant::frames::STANDARD_GRAVITY;
+    let mut worst = 0.0_f64;
+    for k in 0..2500 {
+        let u = doublet(&t.controls, k as f64 * 1e-3);
+        m.step(&model, &u, &env).unwrap();
+        if k % 10 == 0 {
+            plant::dynamics::force_balance(&model, m.state(), &u, &env, m.time(), &mut scratch).unwrap();
+            let exact = scratch.loads().force;
+            worst = worst.max((m.applied_force() - exact).norm() / weight);
+        }
+    }
+    println!("applied force against the state's force balance: largest difference {worst:.2e} of the weight");
+    assert!(worst < 5e-5, "{worst}");
+}
+
+/// A very flexible aircraft (both wings at 2 % of their bending stiffness, trimmed with
+/// a metre and more of tip deflection, so that its inertia differs from the undeformed one's
+/// by ρ(M₀⁻¹ ΔM) ≈ 1) flies the elevator doublet as RK4 does. Its modal frame is taken at the
+/// trim's deformation and the inertia change is solved exactly; about the undeformed modes with
+/// the change iterated twice (the scheme before), a wing at 3 % already grew tenfold every
+/// 20 ms.
+#[test]
+fn a_very_flexible_aircraft_follows_the_reference() {
+    let mut data = sample::gtm().unwrap();
+    for wing in data.components.iter_mut().filter(|c| c.name.ends_with("_wing")) {
+        for section in wing.sections.iter_mut() {
+            section.ei *= 0.02;
+        }
+    }
+    let model = Model::build(data, ModelOptions::with_n(5)).unwrap();
+    let t = trimmed(&model);
+    let env = Environment::default();
+    let duration = 3.0;
+    let states = fly_multirate(&model, &t.state, &t.controls, &env, MultiRateOptions::default(), duration, |s| {
+        doublet(&t.controls, s)
+    });
+    let mut rk4 = Rk4::new(&model);
+    let mut x = t.state.clone();
+    let (h, layout) = (1e-4, StateLayout::of(&model));
+    let (mut peak, mut worst, mut elastic_peak, mut elastic_worst) = (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+    for k in 0..(duration * 1e3) as usize {
+        let u = doublet(&t.controls, k as f64 * 1e-3);
+        for j in 0..10 {
+            rk4.step(&model, &mut x, &u, &env, (k * 10 + j) as f64 * h, h).unwrap();
+        }
+        let m = &states[k + 1];
+        peak = peak.max((x[4] - t.theta_rad).abs());
+        worst = worst.max((m[4] - x[4]).abs());
+        let elastic = x.rows(StateLayout::ELASTIC, layout.n_e) - t.state.rows(StateLayout::ELASTIC, layout.n_e);
+        elastic_peak = elastic_peak.max(elastic.amax());
+        elastic_worst = elastic_worst.max((m.rows(StateLayout::ELASTIC, layout.n_e) - x.rows(StateLayout::ELASTIC, layout.n_e)).amax());
+    }
     println!(
-        "stiffest mode {:.1} Hz: {} sub-steps, omega*h = {omega_h:.3}",
-        omega / TAU,
-        m.elastic_substeps()
+        "wing EI at 2 %: pitch differs from RK4 by {:.3} % of its peak {peak:.3e} rad, the elastic coordinates by {:.3} % of theirs {elastic_peak:.3e}",
+        100.0 * worst / peak,
+        100.0 * elastic_worst / elastic_peak
     );
-    assert!(m.elastic_substeps() >= options.elastic_substeps && omega_h <= 1.0 + 1e-12);
-    drop(m);
-    let duration = 2.0;
-    let states = fly_multirate(&model, &x0, &t.controls, &env, options, duration, |_| t.controls);
-    let d = modes.shapes.view((6, 6), (n_e, n_e)).into_owned().lu();
-    let to_modal = modes.shapes.transpose() * model.structure.mass.m0();
-    let energy = |x: &DVector<f64>| {
-        let eta = d.solve(&x.rows(StateLayout::ELASTIC, n_e).into_owned()).unwrap()[n_e - 1];
-        let rate = (to_modal.row(last) * x.rows(layout.velocity(), n))[0];
-        0.5 * (rate * rate + omega * omega * eta * eta)
-    };
-    // Energies averaged over the first and last 0.1 s (the mode exchanges a little energy with
-    // the others over its period).
-    let window = 100;
-    let mean = |s: &[DVector<f64>]| s.iter().map(&energy).sum::<f64>() / s.len() as f64;
-    let (start, end) = (mean(&states[..window]), mean(&states[states.len() - window..]));
-    let measured = (end / start).ln() / (2.0 * (duration - 0.1));
-    // The held feedback keeps the fraction sin(ω h)/(ω h) of the damping (0.84 at 1 rad).
-    let expected = sigma * omega_h.sin() / omega_h;
-    println!(
-        "energy decay rate {measured:.3} 1/s; linear model's eigenvalue real part {sigma:.3} 1/s, \
-         times sin(wh)/(wh): {expected:.3} 1/s"
-    );
-    assert!(sigma < 0.0, "the linear model says the mode is damped ({sigma})");
-    assert!(
-        (measured - expected).abs() < 0.1 * expected.abs(),
-        "the stiffest mode's energy decays at {measured} 1/s, expected {expected} (eigenvalue {sigma})"
-    );
+    assert!(worst < 0.01 * peak && elastic_worst < 0.01 * elastic_peak);
 }

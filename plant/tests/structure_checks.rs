@@ -10,6 +10,7 @@ use plant::data::AircraftData;
 use plant::frames::direction_cosines;
 use plant::modal::{describe_modes, vacuum_modes, Symmetry, VacuumModes};
 use plant::sample::{self, UniformBeam};
+use plant::structure::mass::MassTerms;
 use plant::structure::quadrature::QuadratureOptions;
 use plant::structure::shape::{clamped_free_root, MAX_SHAPE_FUNCTIONS};
 use plant::{Model, ModelOptions, Support};
@@ -282,13 +283,13 @@ fn precomputed_mass_matrix_and_gradient_equal_the_point_sums() {
         assert!((&m - &m_direct).amax() < 1e-11 * m_direct.amax(), "n={n}: M(q) differs");
         let mut grad = DVector::zeros(model.n_e());
         let (lin, omega) = (v.fixed_rows::<3>(0).into_owned(), v.fixed_rows::<3>(3).into_owned());
-        model.structure.mass.kinetic_gradient(
-            &q,
-            &lin,
-            &omega,
-            &v.rows(6, model.n_e()).into_owned(),
-            &mut grad,
-        );
+        let mut terms = MassTerms::new(model.n_e());
+        model.structure.mass.terms_into(&q, &v.rows(6, model.n_e()).into_owned(), &mut terms);
+        model.structure.mass.kinetic_gradient(&terms, &lin, &omega, &mut grad);
+        // M(q) a from the terms, without M, equals the point sums' M times a.
+        let mut m_v = DVector::zeros(model.n_dof());
+        model.structure.mass.times(&terms, &v, &mut m_v);
+        assert!((&m_v - &m_direct * &v).amax() < 1e-11 * (&m_direct * &v).amax(), "n={n}: M(q) V differs");
         assert!((&grad - &grad_direct).amax() < 1e-11 * grad_direct.amax(), "n={n}: ∂T/∂q differs");
     }
 }
@@ -301,7 +302,9 @@ fn kinetic_gradient_is_the_derivative_of_the_kinetic_energy() {
     let energy = |q: &DVector<f64>| 0.5 * v.dot(&(model.structure.mass.eval(q) * &v));
     let mut grad = DVector::zeros(model.n_e());
     let (lin, omega) = (v.fixed_rows::<3>(0).into_owned(), v.fixed_rows::<3>(3).into_owned());
-    model.structure.mass.kinetic_gradient(&q, &lin, &omega, &v.rows(6, model.n_e()).into_owned(), &mut grad);
+    let mut terms = MassTerms::new(model.n_e());
+    model.structure.mass.terms_into(&q, &v.rows(6, model.n_e()).into_owned(), &mut terms);
+    model.structure.mass.kinetic_gradient(&terms, &lin, &omega, &mut grad);
     let h = 1e-3; // T is quadratic in q: central differences are exact up to round-off
     for k in 0..model.n_e() {
         let mut step = DVector::zeros(model.n_e());

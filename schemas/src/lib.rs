@@ -5,6 +5,7 @@
 pub mod check;
 pub mod config;
 pub mod services;
+pub mod timing;
 pub mod wire;
 
 /// CLOCK_MONOTONIC in ns: the clock every sample's `sent_ns` is read from, comparable between

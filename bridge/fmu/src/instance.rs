@@ -90,7 +90,7 @@ impl Default for Parameters {
             coupling_rate_hz: 1000.0,
             n: 5,
             reduced_modes: 0,
-            elastic_substeps: 4,
+            elastic_substeps: plant::integrate::DEFAULT_ELASTIC_SUBSTEPS as i32,
             data_file: String::new(),
         }
     }

@@ -121,6 +121,10 @@ enum Command {
         /// Flight scenario (TOML); the built-in 60 s flight (trim, pitch doublet, 30° bank turn).
         #[arg(long, value_name = "FILE.toml")]
         scenario: Option<PathBuf>,
+        /// Model order: shape functions per displacement, 1–12, instead of the scenario's
+        /// `[model] n` (5 in the built-in flight; 12 is the converged model).
+        #[arg(long)]
+        n: Option<usize>,
         /// Output directory.
         #[arg(long, default_value = "flight")]
         out: PathBuf,
@@ -246,9 +250,9 @@ fn main() -> ExitCode {
         Command::Compare { scenarios, out, laws, no_plots, no_margins, prefix } => {
             run_compare(&CompareArgs { scenarios, out, laws, plots: !no_plots, margins: !no_margins, prefix })
         }
-        Command::Fly { scenario, out, lockstep, prefix, no_plots, rt_priority, law, no_bridge, gcs } => {
+        Command::Fly { scenario, n, out, lockstep, prefix, no_plots, rt_priority, law, no_bridge, gcs } => {
             let bridge = (!no_bridge).then_some(gcs);
-            run_fly(&FlyArgs { scenario, out, lockstep, prefix, plots: !no_plots, rt_priority, law, bridge })
+            run_fly(&FlyArgs { scenario, n, out, lockstep, prefix, plots: !no_plots, rt_priority, law, bridge })
         }
     };
     match result {

@@ -80,6 +80,7 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
             let out = args.out.join(&name).join(law.name());
             let fly = FlyArgs {
                 scenario: Some(file.clone()),
+                n: None,
                 out: out.clone(),
                 lockstep: true,
                 prefix: Some(format!("{base}_{k}_{j}")),

@@ -21,6 +21,8 @@ use crate::sim::{self, Log};
 pub struct FlyArgs {
     /// Flight scenario; the built-in 60 s flight when absent.
     pub scenario: Option<PathBuf>,
+    /// Model order instead of the scenario's `[model] n`.
+    pub n: Option<usize>,
     /// Output directory.
     pub out: PathBuf,
     /// Lockstep instead of real time.
@@ -75,7 +77,7 @@ impl Drop for Children {
 
 /// Flies the scenario; returns the printed summary.
 pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
-    let (scenario, source, base) = load_flight(args.scenario.as_deref()).map_err(CliError::Sim)?;
+    let (scenario, source, base) = load_flight(args.scenario.as_deref(), args.n).map_err(CliError::Sim)?;
     let prepared = sim::prepare(scenario, &source, &base).map_err(CliError::Sim)?;
     let plant_exe = sibling("gtm-plant")?;
     let controller_exe = sibling("gtm-controller")?;
@@ -99,14 +101,20 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
         }
         p
     };
+    let with_order = |mut p: Process| {
+        if let Some(n) = args.n {
+            p.arg("--n").arg(n.to_string());
+        }
+        p
+    };
     let started = Instant::now();
     let mut children = Children(Vec::new());
-    let mut controller = common(&controller_exe);
+    let mut controller = with_order(common(&controller_exe));
     controller.args(["--reference-wait", "10"]);
     if let Some(law) = args.law {
         controller.args(["--law", law.name()]);
     }
-    let mut plant = common(&plant_exe);
+    let mut plant = with_order(common(&plant_exe));
     plant.args(["--mode", mode]);
     if let (Some(p), false) = (args.rt_priority, args.lockstep) {
         plant.arg("--rt-priority").arg(p.to_string());
@@ -133,7 +141,10 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
         "gtm fly: {} ({mode}, {:.0} s) in iceoryx2 domain '{prefix}'",
         prepared.scenario.name, prepared.scenario.duration_s
     );
-    let statuses = supervise(&mut children, &reference, &status, prepared.scenario.duration_s)?;
+    let floor = (!args.lockstep).then(|| HostFloor::start(prepared.scenario.integrator.coupling_rate_hz, args.rt_priority));
+    let statuses = supervise(&mut children, &reference, &status, prepared.scenario.duration_s);
+    let floor = floor.map(HostFloor::stop);
+    let statuses = statuses?;
     let wall = started.elapsed().as_secs_f64();
     for ((name, _), code) in children.0.iter().zip(&statuses) {
         if *name == BRIDGE && !code.success() {
@@ -144,7 +155,34 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
         }
     }
     children.0.clear();
-    report(args, mode, &prefix, wall)
+    report(args, mode, &prefix, wall, floor.as_ref())
+}
+
+/// The host's own floor: a bare sleep loop at the plant's rate (and priority), in a thread of
+/// `gtm fly` beside the real-time flight.
+struct HostFloor {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<schemas::timing::SleepLoopReport>,
+}
+
+impl HostFloor {
+    fn start(rate_hz: f64, priority: Option<i32>) -> Self {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            if let Some(p) = priority {
+                // Refused without the rights, like the plant's: then both run at normal priority.
+                let _ = schemas::request_realtime_priority(p);
+            }
+            schemas::timing::bare_sleep_loop(Duration::from_secs_f64(1.0 / rate_hz), u64::MAX, &flag)
+        });
+        Self { stop, thread }
+    }
+
+    fn stop(self) -> schemas::timing::SleepLoopReport {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread.join().unwrap_or_default()
+    }
 }
 
 /// Waits for the children, refreshing the reference publisher (a late subscriber gets the
@@ -219,7 +257,13 @@ pub(crate) fn read_log(path: &Path) -> Result<Log, CliError> {
 }
 
 /// The combined summary: printed, and written as `fly_summary.json`; plots from the logs.
-fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String, CliError> {
+fn report(
+    args: &FlyArgs,
+    mode: &str,
+    prefix: &str,
+    wall: f64,
+    floor: Option<&schemas::timing::SleepLoopReport>,
+) -> Result<String, CliError> {
     let plant = read_json(&args.out.join("plant_summary.json"))?;
     let controller = read_json(&args.out.join("controller_summary.json"))?;
     let f = |v: &serde_json::Value, path: &[&str]| {
@@ -287,6 +331,27 @@ fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String,
         f(&plant, &["deadline_miss_ratio"]),
         f(&plant, &["failsafe_episodes"])
     );
+    if let Some(h) = floor {
+        let _ = writeln!(
+            t,
+            "host floor     a bare sleep loop beside the flight missed {} of {} periods (ratio {:.4}); wake lateness p50 {} µs, p99 {} µs",
+            h.misses,
+            h.periods,
+            h.miss_ratio(),
+            h.lateness_us[0],
+            h.lateness_us[1]
+        );
+    }
+    let _ = writeln!(
+        t,
+        "plant step     compute {}; integrator p50 {:.1} µs, p99 {:.1} µs; the rest of the step p50 {:.1} µs, p99 {:.1} µs (ratio {:.3})",
+        q("step_compute_us"),
+        f(&plant, &["integrator_step_us", "p50"]),
+        f(&plant, &["integrator_step_us", "p99"]),
+        f(&plant, &["step_overhead_us", "p50"]),
+        f(&plant, &["step_overhead_us", "p99"]),
+        f(&plant, &["overhead_ratio"])
+    );
     let _ = writeln!(
         t,
         "authority      {} change(s) of controller (swaps); holder at the end: controller {} (epoch {})",
@@ -316,8 +381,15 @@ fn report(args: &FlyArgs, mode: &str, prefix: &str, wall: f64) -> Result<String,
             b["defects_total"]
         );
     }
+    let host_floor = floor.map(|h| {
+        serde_json::json!({
+            "periods": h.periods, "misses": h.misses, "miss_ratio": h.miss_ratio(),
+            "lateness_us": {"p50": h.lateness_us[0], "p99": h.lateness_us[1], "p999": h.lateness_us[2]}
+        })
+    });
     let combined = serde_json::json!({
-        "mode": mode, "prefix": prefix, "plant": plant, "controller": controller, "bridge": bridge
+        "mode": mode, "prefix": prefix, "plant": plant, "controller": controller, "bridge": bridge,
+        "host_floor": host_floor
     });
     let path = args.out.join("fly_summary.json");
     let text = serde_json::to_string_pretty(&combined).unwrap_or_default() + "\n";

@@ -19,6 +19,10 @@ pub struct PlantArgs {
     /// Flight scenario (TOML); the built-in 60 s flight when absent.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Model order: shape functions per displacement, 1–12 (the scenario's `[model] n` when
+    /// absent).
+    #[arg(long)]
+    pub n: Option<usize>,
     /// iceoryx2 domain: the prefix of every shared-memory resource (processes must agree).
     #[arg(long, default_value = "gtm")]
     pub prefix: String,
@@ -46,7 +50,7 @@ pub fn main() -> ExitCode {
 }
 
 fn run(args: &PlantArgs) -> Result<(), PlantError> {
-    let (scenario, source, base) = process::load_flight(args.scenario.as_deref())?;
+    let (scenario, source, base) = process::load_flight(args.scenario.as_deref(), args.n)?;
     let duration_s = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => d,
         Some(d) => {

@@ -99,7 +99,7 @@ fn summary_text(p: &crate::sim::Prepared, log: &Log, s: &Summary, out: &Path) ->
     let i = &p.scenario.integrator;
     let detail = match i.kind {
         IntegratorKind::Multirate => {
-            format!("{} elastic sub-steps (at least {} asked)", s.inner_steps, i.elastic_substeps)
+            format!("{} elastic sub-steps in use ({} asked)", s.inner_steps, i.elastic_substeps)
         }
         IntegratorKind::Rk4 => format!("fixed step {} s", i.rk4_step_s),
         IntegratorKind::Dopri5 => {

@@ -18,13 +18,14 @@ use std::fmt;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 pub use loads::{BeamSensor, Engine};
-pub use outputs::{flight_data, outputs, FlightData, Outputs};
+pub use outputs::{air_data, flight_data, outputs, FlightData, Outputs};
 
 use crate::aero::{add_strip_loads, strip_positions, AeroScratch, Flow, GeneralizedForce, StripMotion};
 use crate::atmosphere::isa;
 use crate::frames::{direction_cosines, euler_rates, STANDARD_GRAVITY};
 use crate::linalg::{cholesky_in_place, cholesky_solve_in_place};
 use crate::model::{Model, Support};
+use crate::structure::mass::MassTerms;
 
 /// Where each part of the state vector sits, for N_e elastic coordinates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -255,6 +256,7 @@ impl std::error::Error for DynamicsError {}
 #[derive(Clone, Debug)]
 pub struct Scratch {
     mass: DMatrix<f64>,
+    mass_terms: MassTerms,
     mass_elastic: DMatrix<f64>,
     q: DVector<f64>,
     q_dot: DVector<f64>,
@@ -280,6 +282,7 @@ impl Scratch {
         let strips = model.aero.len();
         Scratch {
             mass: DMatrix::zeros(n, n),
+            mass_terms: MassTerms::new(n_e),
             mass_elastic: DMatrix::zeros(n_e, n_e),
             q: DVector::zeros(n_e),
             q_dot: DVector::zeros(n_e),
@@ -302,9 +305,9 @@ impl Scratch {
         &self.loads
     }
 
-    /// M(q_e) of the last [`force_balance`] (factored in place by [`rhs`]).
-    pub fn mass_matrix(&self) -> &DMatrix<f64> {
-        &self.mass
+    /// out += α (M(q_e) − M₀) a at the q_e of the last evaluation.
+    pub fn add_mass_change_times(&self, model: &Model, alpha: f64, a: &DVector<f64>, out: &mut DVector<f64>) {
+        model.structure.mass.add_change_times(&self.mass_terms, alpha, a, out);
     }
 
     /// f − ṀV = M V̇ of the last evaluation (by [`force_balance`] or [`rhs`]): zero in steady
@@ -402,7 +405,7 @@ fn applied_loads(
 
 /// The generalized force balance f − ṀV (= M V̇) at state `x`, into `scratch.balance`:
 /// f = [−ω × p_v + F, −v × p_v − ω × p_ω + M_o, ∂T/∂q_e − K q_e − D q̇_e + Q_e].
-/// Leaves M(q_e) in the scratch for the solve.
+/// Leaves the products of M(q_e)'s varying parts in the scratch (M itself is never formed).
 pub fn force_balance(
     model: &Model,
     x: &DVector<f64>,
@@ -414,15 +417,15 @@ pub fn force_balance(
     let s = unpack(model, x, scratch)?;
     applied_loads(model, &s, u, env, t, scratch);
     let mass = &model.structure.mass;
-    mass.eval_into(&scratch.q, &mut scratch.mass);
-    scratch.momentum.gemv(1.0, &scratch.mass, &scratch.velocity, 0.0);
+    mass.terms_into(&scratch.q, &scratch.q_dot, &mut scratch.mass_terms);
+    mass.times(&scratch.mass_terms, &scratch.velocity, &mut scratch.momentum);
     let p_v = scratch.momentum.fixed_rows::<3>(0).into_owned();
     let p_w = scratch.momentum.fixed_rows::<3>(3).into_owned();
     let loads = &scratch.loads;
     let f_v = -s.omega.cross(&p_v) + loads.force;
     let f_w = -s.v.cross(&p_v) - s.omega.cross(&p_w) + loads.moment;
-    mass.kinetic_gradient(&scratch.q, &s.v, &s.omega, &scratch.q_dot, &mut scratch.kinetic_gradient);
-    mass.rate_times_velocity(&scratch.q, &s.v, &s.omega, &scratch.q_dot, &mut scratch.rate_term);
+    mass.kinetic_gradient(&scratch.mass_terms, &s.v, &s.omega, &mut scratch.kinetic_gradient);
+    mass.rate_times_velocity(&scratch.mass_terms, &s.v, &s.omega, &mut scratch.rate_term);
     let n_e = model.n_e();
     let balance = &mut scratch.balance;
     balance.fixed_rows_mut::<3>(0).copy_from(&f_v);
@@ -453,6 +456,7 @@ pub fn rhs(
     x_dot: &mut DVector<f64>,
 ) -> Result<(), DynamicsError> {
     force_balance(model, x, u, env, t, scratch)?;
+    model.structure.mass.assemble_into(&scratch.mass_terms, &mut scratch.mass);
     let layout = StateLayout::of(model);
     let n_e = layout.n_e;
     x_dot.fill(0.0);

@@ -73,6 +73,13 @@ pub fn flight_data(
     scratch: &mut Scratch,
 ) -> Result<FlightData, DynamicsError> {
     force_balance(model, x, u, env, t, scratch)?;
+    Ok(air_data(model, x, &scratch.loads.force, env, t))
+}
+
+/// The air data at state `x`, and the load factor and specific force of the applied loads'
+/// force resultant `force` (gravity, thrust, aerodynamics; body axes, N) — from a force balance
+/// ([`flight_data`]) or from the integrator's own (`MultiRate::applied_force`).
+pub fn air_data(model: &Model, x: &DVector<f64>, force: &Vector3<f64>, env: &Environment, t: f64) -> FlightData {
     let RigidState { position, euler, v, .. } = RigidState::of(&StateLayout::of(model), x);
     let c = direction_cosines(euler.x, euler.y, euler.z);
     let m = model.structure.mass.total_mass();
@@ -80,15 +87,15 @@ pub fn flight_data(
     let air = v - wind;
     let airspeed = air.norm();
     let gravity = if env.gravity { c.column(2) * (STANDARD_GRAVITY * m) } else { Vector3::zeros() };
-    let specific = (scratch.loads.force - gravity) / m;
-    Ok(FlightData {
+    let specific = (force - gravity) / m;
+    FlightData {
         airspeed_m_s: airspeed,
         mach: airspeed / isa(-position.z).speed_of_sound_m_s,
         alpha_rad: air.z.atan2(air.x),
         beta_rad: if airspeed > 0.0 { (air.y / airspeed).asin() } else { 0.0 },
         load_factor: -specific.z / STANDARD_GRAVITY,
         specific_force_m_s2: specific,
-    })
+    }
 }
 
 /// Evaluates the outputs at state `x` with controls `u`.

@@ -1,43 +1,71 @@
 //! The production integrator: rigid body at the coupling rate, elastic modes on their own
-//! thread at r times that rate (SYSTEM.md "Threads in the plant", MODEL.md §13).
+//! thread, propagated exactly with their aerodynamic stiffness and damping (docs/runtime.md §4,
+//! docs/model.md §13 and §15).
 //!
 //! # Scheme
 //!
 //! Write the equations of motion as M(q_e) V̇ = b(x, u) with b = f − ṀV (which holds −K q_e),
-//! and split M = M₀ + ΔM(q_e). In the free-free vacuum modes Φ (Φᵀ M₀ Φ = I, MODEL.md §8) the
+//! and split M = M_ref + ΔM(q_e) about the deformation at the start, M_ref = M(q_e,ref). In the
+//! free-free modes Φ of K and M_ref (Φᵀ M_ref Φ = I; docs/model.md §8 with M_ref for M₀) the
 //! generalized velocity is V = Φ s, s = [s_r; η̇], with q_e = D η (D: the elastic rows of the
 //! elastic modes). Then, exactly,
 //!
 //!   ṡ_r = G_r,    η̈ + Ω² η = G_e,    G = Φᵀ (b − ΔM V̇) + [0; Ω² η],
 //!
 //! where G holds everything but the linear structural stiffness: aerodynamics, gravity, thrust,
-//! and the gyroscopic, centripetal and Coriolis terms. Each macro step H = 1/coupling rate:
+//! and the gyroscopic, centripetal and Coriolis terms. The part of G that moves with the
+//! elastic motion itself is the aeroelastic feedback q̄ J_η η + (q̄/U) J_η̇ η̇, whose matrices
+//! per unit q̄ and per unit q̄/U are computed once at the start by central differences of the
+//! aerodynamic forces. Each macro step H = 1/coupling rate:
 //!
 //! 1. G_k is at hand at the start of the step: it was evaluated during the previous step (or,
-//!    on the first, now) through [`force_balance`], with ΔM V̇ resolved by two fixed-point
-//!    passes;
-//! 2. it hands G_e,k and the dynamic pressure to the elastic thread, which advances
-//!    (η, η̇) over r sub-steps h = H/r: each mode's oscillator η̈ + ω² η = F(t) is integrated
-//!    exactly for a forcing quadratic in time (no numerical dissipation: the energy of an
-//!    undamped mode is kept at any ω·h); the forcing is the aeroelastic feedback of the elastic
-//!    motion itself, q̄ J_η η + (q̄/U) J_η̇ η̇, evaluated at every sub-step's start and held over
-//!    it (the modal aerodynamic stiffness and damping J_η, J_η̇ per unit q̄ are computed once at
-//!    the start), plus the rest of G_e, extrapolated quadratically from the last three macro
-//!    steps. The held feedback is what limits h: r is raised until the stiffest mode turns by
-//!    at most [`MAX_SUBSTEP_TURN_RAD`] per sub-step, where it keeps 84 % of its aerodynamic
-//!    damping (beyond ω·h = π it would feed the mode instead);
+//!    on the first, now) through [`force_balance`], with ΔM V̇ resolved exactly: ΔM lives in
+//!    the three ω rows and columns, so (I + Φᵀ ΔM Φ) ṡ = Φᵀ b is a rank-6 update of the
+//!    identity, solved by Woodbury's identity (one 6 × 6 solve, three N × N products);
+//! 2. it hands G_e,k and the step's q̄ and U to the elastic thread ([`super::elastic`]), which
+//!    advances z = [η; η̇] over r sub-steps h = H/r by the exact solution of
+//!    ż = A z + B g(t), A = [[0, I], [−Ω² + q̄₀ J_η^e, (q̄₀/U₀) J_η̇^e]]: the matrix exponential
+//!    and φ-functions of hA ([`super::exponential`]) carry the structural stiffness, the modal
+//!    aerodynamic stiffness and damping and their coupling between modes, at any ω h. The
+//!    forcing g is the rest of G_e, G̃ = G_e − feedback, extrapolated quadratically from the
+//!    last three macro steps, plus the drift of the feedback from the reference (q̄₀, U₀),
+//!    re-evaluated at each sub-step's start and held over it. The rigid rows of the feedback
+//!    are integrated exactly over the step and returned as an impulse;
 //! 3. meanwhile the main thread advances s_r, R and Θ by fourth-order Adams–Bashforth over
-//!    the macro step, on the part of ṡ_r that does not move with the elastic motion (the
-//!    elastic thread integrates the rigid rows of the aeroelastic feedback over its sub-steps
-//!    and returns them as an impulse), predicts (η, η̇) at t_{k+1} by one exact oscillator step
-//!    under G_e extrapolated linearly, and evaluates G_{k+1} at that predicted state — the
-//!    expensive right-hand side overlaps the elastic thread's sub-steps;
+//!    the macro step, on the part of ṡ_r that does not move with the elastic motion, predicts
+//!    (η, η̇) at t_{k+1} by one oscillator step under G_e extrapolated linearly, and evaluates
+//!    G_{k+1} at that predicted state — the expensive right-hand side overlaps the elastic
+//!    propagation;
 //! 4. the two meet at the step boundary (one exchange per macro step, through a pair of
 //!    single-slot channels that pass preallocated buffers back and forth: no allocation in the
 //!    loop), and G_{k+1} is corrected for the difference between the predicted and the
-//!    sub-stepped elastic state with the aeroelastic feedback matrices. The order of
-//!    operations is fixed, so a run is deterministic: the same inputs give bit-identical
-//!    states.
+//!    propagated elastic state with the aeroelastic feedback matrices. The order of operations
+//!    is fixed, so a run is deterministic: the same inputs give bit-identical states.
+//!
+//! When q̄ or q̄/U drift from the propagator's reference by more than
+//! [`super::REFRESH_TOLERANCE`], a worker thread rebuilds the propagator for the new condition;
+//! it is installed [`super::REFRESH_LAG_S`] of simulated time after the request (the step
+//! waits for it if it is late), so that the result does not depend on the machine.
+//!
+//! # Error terms
+//!
+//! - The elastic block itself: none beyond round-off (no stability limit in ω h; an undamped
+//!   mode keeps its energy, a damped or unstable one decays or grows at its eigenvalue's rate).
+//! - The drift held over a sub-step: a mode keeps sin(ω h)/(ω h) of the drift's damping, so
+//!   the damping of a mode with ω h ≫ 1 is in error by at most the refresh tolerance times its
+//!   aerodynamic damping, and that of a mode with ω h ≪ 1 by (ω h)²/6 of it. Sub-steps shrink
+//!   h for this term only; measured, they change nothing visible
+//!   (`multirate_converges_to_the_reference`), hence one by default.
+//! - The rest G̃ (rigid–elastic coupling, nonlinear aerodynamics, gravity, inertia): its
+//!   quadratic extrapolation over H, O(H³) per step; the rigid body's Adams–Bashforth formula,
+//!   O(H⁴) per step; the predicted state's error left after the linear correction, second
+//!   order in the prediction error. Together O(H²) over a flight: the error halves from 1 to
+//!   2 kHz by about four.
+//! - The aeroelastic matrices are those of the start's state per unit q̄ and q̄/U: their
+//!   dependence on the angle of attack and the deformation (drag terms, the strip geometry)
+//!   is left to G̃. So is the stiffness force seen through the inertia change,
+//!   Φᵀ ΔM Φ (I + Φᵀ ΔM Φ)⁻¹ [0; Ω² η], explicit and stiff: taking the frame at the start's
+//!   deformation keeps ΔM to the change of the deformation since then.
 //!
 //! Control inputs are held over a macro step (zero-order hold); when they change, the
 //! multistep histories, and G_k itself (evaluated during the previous step, with the controls
@@ -46,51 +74,48 @@
 //! left), so a step input costs no order. Before the first step the histories
 //! are filled from x₀ − j H ẋ₀ (j = 1, 2).
 //!
-//! The scheme converges to the single-rate reference as H → 0 and r → ∞ (measured in
-//! `tests/simulation_checks.rs`; O(H²) for smooth inputs). The stiffest retained mode's ω·h is
-//! reported by [`MultiRate::stiffest_omega_h`].
+//! The stiffest retained mode's ω·h is reported by [`MultiRate::stiffest_omega_h`], the time a
+//! step takes on each thread by [`MultiRate::step_times`].
 
 use std::fmt;
 use std::thread::JoinHandle;
+use std::time::Instant;
 
 use crossbeam_channel::{bounded, Receiver, Sender};
-use nalgebra::{DMatrix, DVector, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Matrix6, Vector3, Vector6};
 
+use super::elastic::{AeroelasticFeedback, ElasticJob, ElasticPropagator, ElasticThread, PropagatorRefresh};
+pub use super::elastic::AeroelasticCondition;
 use crate::dynamics::{
     force_balance, Controls, DynamicsError, Environment, RigidState, Scratch, StateLayout,
 };
 use crate::frames::euler_rates;
-use crate::modal::{vacuum_modes, ModalError};
+use crate::modal::{symmetric_definite_eigen, ModalError};
 use crate::model::{Model, Support};
+use crate::structure::mass::MassTerms;
 
 /// Rates of the production integrator.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MultiRateOptions {
     /// Coupling (rigid-body, macro-step) rate, Hz.
     pub coupling_rate_hz: f64,
-    /// Elastic sub-steps per macro step, r, at least: the integrator raises it until the
-    /// stiffest mode turns by at most [`MAX_SUBSTEP_TURN_RAD`] per sub-step
-    /// ([`MultiRate::elastic_substeps`] is the number in use).
+    /// Elastic sub-steps per macro step, r: how often the drift of the aeroelastic feedback
+    /// from the propagator's reference condition is re-evaluated (the propagation itself is
+    /// exact at any step; [`MultiRate::elastic_substeps`] is the number in use).
     pub elastic_substeps: usize,
     /// How the elastic thread waits for the next macro step.
     pub handoff: Handoff,
 }
 
-/// The largest phase ω h the stiffest mode may turn through in one elastic sub-step.
-///
-/// Within a sub-step the aeroelastic feedback is held at its value at the sub-step's start, so
-/// a mode's aerodynamic damping c η̇ does work −c A² ω sin(ω h) / 2 per sub-step on an
-/// oscillation of amplitude A, instead of −c A² ω² h / 2: the held feedback keeps the fraction
-/// sin(ω h)/(ω h) of the damping. The fraction falls to zero at ω h = π and is negative beyond,
-/// where the scheme feeds energy into the mode. With the notional GTM at n = 5 the stiffest mode
-/// (2051 Hz) turns 3.22 rad in a 4 kHz sub-step: it grew by e^(0.045 t) instead of decaying by
-/// e^(−1.97 t), and a closed-loop flight diverged after 287 s. One radian keeps 84 % of the
-/// stiffest mode's damping and all but a fraction (ω h)²/6 of the others'.
-pub const MAX_SUBSTEP_TURN_RAD: f64 = 1.0;
+/// Elastic sub-steps per macro step unless asked otherwise: one. The elastic block is
+/// propagated exactly, so sub-steps only re-evaluate the drift of the aeroelastic feedback from
+/// the propagator's reference condition; measured against the RK4 reference, 4 or 16 of them
+/// change the error of a doublet by less than 0.1 % (`multirate_converges_to_the_reference`).
+pub const DEFAULT_ELASTIC_SUBSTEPS: usize = 1;
 
 impl Default for MultiRateOptions {
     fn default() -> Self {
-        Self { coupling_rate_hz: 1000.0, elastic_substeps: 4, handoff: Handoff::THROUGHPUT }
+        Self { coupling_rate_hz: 1000.0, elastic_substeps: DEFAULT_ELASTIC_SUBSTEPS, handoff: Handoff::THROUGHPUT }
     }
 }
 
@@ -154,6 +179,54 @@ impl From<DynamicsError> for MultiRateError {
     }
 }
 
+/// Where the macro steps' time goes, summed over the steps taken (s): the main thread's force
+/// balance, the rest of its work, and its wait for the elastic thread; the elastic thread's
+/// propagation and its wait for the next job. Each thread's three or two parts add up to the
+/// wall time of the steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimes {
+    /// Steps recorded.
+    pub steps: u64,
+    /// The next step's force balance (right-hand side and modal projection), main thread.
+    pub force_balance_s: f64,
+    /// Everything else on the main thread: the rigid body, predictor, hand-off, assembly.
+    pub main_other_s: f64,
+    /// The main thread waiting for the elastic result (beyond its own work).
+    pub main_waiting_s: f64,
+    /// The elastic thread propagating.
+    pub elastic_propagation_s: f64,
+    /// The elastic thread waiting for a job (or handing it back).
+    pub elastic_waiting_s: f64,
+}
+
+impl StepTimes {
+    fn record(&mut self, started: Instant, balancing: Instant, waiting: Instant, received: Instant, job: &ElasticJob) {
+        let ended = Instant::now();
+        let total = (ended - started).as_secs_f64();
+        let balance = (waiting - balancing).as_secs_f64();
+        let wait = (received - waiting).as_secs_f64();
+        self.steps += 1;
+        self.force_balance_s += balance;
+        self.main_waiting_s += wait;
+        self.main_other_s += total - balance - wait;
+        self.elastic_propagation_s += job.propagation_s;
+        self.elastic_waiting_s += (total - job.propagation_s).max(0.0);
+    }
+
+    /// Per step, µs: (force balance, other main work, main waiting, elastic propagation,
+    /// elastic waiting).
+    pub fn per_step_us(&self) -> [f64; 5] {
+        let n = self.steps.max(1) as f64 / 1e6;
+        [
+            self.force_balance_s / n,
+            self.main_other_s / n,
+            self.main_waiting_s / n,
+            self.elastic_propagation_s / n,
+            self.elastic_waiting_s / n,
+        ]
+    }
+}
+
 /// Rates of the rigid-body variables at one macro step.
 #[derive(Clone, Copy, Debug)]
 struct RigidRates {
@@ -173,161 +246,110 @@ impl RigidRates {
     }
 }
 
-/// The free-free modal frame.
+/// The free-free modal frame of the aircraft deformed as at the start, q_e,ref.
+///
+/// M(q_e) depends on q_e through the ω rows and columns; about the vacuum modes of M₀ the
+/// inertia change of a statically deformed aircraft, ΔM = M(q_e) − M₀, would couple the
+/// elastic modes' stiffness forces into the forcing G explicitly, a term of the size
+/// ‖Φᵀ ΔM Φ‖ Ω² η (0.02 Ω² η for the notional GTM; with two fixed-point passes for ΔM V̇, a
+/// wing at 3 % of its bending stiffness, ‖Φᵀ ΔM Φ‖ = 0.66, grew tenfold every 20 ms). The
+/// modes of K x = λ M(q_e,ref) x leave only the change from the start's deformation,
+/// M(q_e) − M(q_e,ref), to the forcing.
 struct ModalFrame {
-    /// Φ (N × N), M₀-orthonormal vacuum modes, rigid ones first.
+    /// Φ (N × N), M_ref-orthonormal modes, rigid ones first.
     phi: DMatrix<f64>,
-    /// Φᵀ M₀: s = Φᵀ M₀ V.
-    phi_t_m0: DMatrix<f64>,
+    /// Φᵀ M_ref: s = Φᵀ M_ref V.
+    phi_t_m: DMatrix<f64>,
     /// D (N_e × N_e): q_e = D η.
     d: DMatrix<f64>,
     /// ω_k² of the elastic modes.
     omega_squared: DVector<f64>,
+    /// M(q_e,ref)'s varying parts, to subtract M_ref − M₀ from the evaluations' M(q_e) − M₀.
+    reference: MassTerms,
 }
 
 impl ModalFrame {
-    fn new(model: &Model) -> Result<Self, MultiRateError> {
-        let modes = vacuum_modes(model).map_err(MultiRateError::Modal)?;
+    fn new(model: &Model, q_ref: &DVector<f64>) -> Result<Self, MultiRateError> {
         let n_e = model.n_e();
-        let phi = modes.shapes;
-        let phi_t_m0 = phi.transpose() * model.structure.mass.m0();
+        let mass = &model.structure.mass;
+        let mut reference = MassTerms::new(n_e);
+        mass.terms_into(q_ref, &DVector::zeros(n_e), &mut reference);
+        let mut m_ref = mass.m0().clone();
+        mass.assemble_into(&reference, &mut m_ref);
+        let mut k = DMatrix::zeros(6 + n_e, 6 + n_e);
+        k.view_mut((6, 6), (n_e, n_e)).copy_from(&model.structure.stiffness);
+        let (values, phi) = symmetric_definite_eigen(&k, &m_ref).map_err(MultiRateError::Modal)?;
+        let phi_t_m = phi.transpose() * m_ref;
         let d = phi.view((6, 6), (n_e, n_e)).into_owned();
-        let omega_squared = DVector::from_iterator(n_e, modes.omega_squared[6..].iter().map(|w| w.max(0.0)));
-        Ok(ModalFrame { phi, phi_t_m0, d, omega_squared })
+        let omega_squared = DVector::from_iterator(n_e, values[6..].iter().map(|w| w.max(0.0)));
+        Ok(ModalFrame { phi, phi_t_m, d, omega_squared, reference })
     }
 }
 
-/// What crosses between the threads once per macro step (preallocated, passed back and forth).
-struct ElasticJob {
-    /// G_e at t_k.
-    forcing: DVector<f64>,
-    /// Φ_eᵀ (∂b/∂u) Δu when the controls changed at this step (moves the history to them).
-    history_shift: DVector<f64>,
-    /// (η, η̇): at t_k on the way in, at t_{k+1} on the way back.
-    eta: DVector<f64>,
-    eta_dot: DVector<f64>,
-    /// q̄ and q̄/U of the step.
-    dynamic_pressure: f64,
-    pressure_over_speed: f64,
-    /// Only record the history (the forcing is that of the step before the first one).
-    prime: bool,
-    /// Out: ∫ of the rigid rows of the aeroelastic feedback over the step (trapezoids over
-    /// the sub-steps), the part of ṡ_r that moves with the elastic motion.
-    rigid_impulse: DVector<f64>,
+/// The change of the mass matrix from the frame's M_ref in the modal accelerations, solved
+/// exactly by its low rank.
+///
+/// ΔM = M(q_e) − M_ref is nonzero only in the three ω rows and columns: with C = ΔM E_ω
+/// (its ω columns) and R₀ = C − E_ω B (B the ω–ω block, counted once), ΔM = C E_ωᵀ + E_ω R₀ᵀ.
+/// In the modes, Φᵀ ΔM Φ = P Q with P = [Φᵀ C, Φ_ωᵀ] (N × 6) and Q = [Φ_ω; R₀ᵀ Φ] (6 × N),
+/// Φ_ω the ω rows of Φ, and (I + P Q)⁻¹ = I − P (I₆ + Q P)⁻¹ Q (Woodbury): one 6 × 6 solve and
+/// three N × N products per evaluation, no lag and no iteration, for any size of ΔM.
+struct InertiaCoupling {
+    unit: DVector<f64>,
+    columns: [DVector<f64>; 3],
+    /// Φ_ωᵀ (N × 3).
+    phi_omega_t: DMatrix<f64>,
+    p: DMatrix<f64>,
+    q: DMatrix<f64>,
 }
 
-/// The elastic thread's fixed data: exact sub-step propagators and the aeroelastic feedback.
-struct ElasticOscillators {
-    macro_step: f64,
-    substeps: usize,
-    /// Per mode: cos ωh, sin ωh / ω, ω sin ωh, (1 − cos ωh)/ω², (h − sin ωh/ω)/ω² (the
-    /// exact responses over a sub-step to a forcing constant and linear in time).
-    cos: DVector<f64>,
-    sin_over_omega: DVector<f64>,
-    omega_sin: DVector<f64>,
-    one_minus_cos_over_omega2: DVector<f64>,
-    ramp: DVector<f64>,
-    /// (h² − 2(1 − cos ωh)/ω²)/ω²: the response to a forcing growing as τ².
-    quadratic: DVector<f64>,
-    /// ∂G/∂η per unit q̄, ∂G/∂η̇ per unit q̄/U (N × N_e: rigid rows, then elastic rows).
-    stiffness_feedback: DMatrix<f64>,
-    damping_feedback: DMatrix<f64>,
-}
-
-impl ElasticOscillators {
-    fn new(
-        omega_squared: &DVector<f64>,
-        macro_step: f64,
-        substeps: usize,
-        stiffness_feedback: DMatrix<f64>,
-        damping_feedback: DMatrix<f64>,
-    ) -> Self {
-        let h = macro_step / substeps as f64;
-        let n = omega_squared.len();
-        let mut o = ElasticOscillators {
-            macro_step,
-            substeps,
-            cos: DVector::zeros(n),
-            sin_over_omega: DVector::zeros(n),
-            omega_sin: DVector::zeros(n),
-            one_minus_cos_over_omega2: DVector::zeros(n),
-            ramp: DVector::zeros(n),
-            quadratic: DVector::zeros(n),
-            stiffness_feedback,
-            damping_feedback,
-        };
-        for k in 0..n {
-            let [c, s_w, w_s, omc, ramp, quadratic] = propagator(omega_squared[k], h);
-            o.cos[k] = c;
-            o.sin_over_omega[k] = s_w;
-            o.omega_sin[k] = w_s;
-            o.one_minus_cos_over_omega2[k] = omc;
-            o.ramp[k] = ramp;
-            o.quadratic[k] = quadratic;
+impl InertiaCoupling {
+    fn new(frame: &ModalFrame) -> Self {
+        let n = frame.phi.nrows();
+        let phi_omega_t = frame.phi.rows(3, 3).transpose();
+        let mut p = DMatrix::zeros(n, 6);
+        p.columns_mut(3, 3).copy_from(&phi_omega_t);
+        let mut q = DMatrix::zeros(6, n);
+        q.rows_mut(0, 3).copy_from(&frame.phi.rows(3, 3));
+        InertiaCoupling {
+            unit: DVector::zeros(n),
+            columns: std::array::from_fn(|_| DVector::zeros(n)),
+            phi_omega_t,
+            p,
+            q,
         }
-        o
     }
 
-    /// q̄ J_η η + (q̄/U) J_η̇ η̇ into `out` (N: rigid rows, then elastic rows).
-    fn feedback(&self, job: &ElasticJob, eta: &DVector<f64>, eta_dot: &DVector<f64>, out: &mut DVector<f64>) {
-        out.gemv(job.dynamic_pressure, &self.stiffness_feedback, eta, 0.0);
-        out.gemv(job.pressure_over_speed, &self.damping_feedback, eta_dot, 1.0);
-    }
-
-    /// Advances the job's (η, η̇) over one macro step in place.
-    ///
-    /// The forcing is split into its aeroelastic feedback on the elastic motion itself, which
-    /// is re-evaluated at every sub-step, and the rest, G̃ = G_e − feedback(η_k, η̇_k), which is
-    /// extrapolated quadratically from the last three macro steps. The rigid rows of the feedback are
-    /// integrated over the sub-steps too and handed back as an impulse.
-    fn advance(&self, job: &mut ElasticJob, work: &mut ElasticWork) {
-        let (big_h, n_e) = (self.macro_step, job.eta.len());
-        let h = big_h / self.substeps as f64;
-        self.feedback(job, &job.eta, &job.eta_dot, &mut work.feedback);
-        work.rest.copy_from(&job.forcing);
-        work.rest -= work.feedback.rows(6, n_e);
-        if job.prime {
-            work.remember_rest();
-            return;
+    /// `modal` ← (I + Φᵀ ΔM Φ)⁻¹ `modal`, ΔM at the q_e of the scratch's last evaluation.
+    fn solve(&mut self, model: &Model, scratch: &Scratch, frame: &ModalFrame, modal: &mut DVector<f64>) {
+        let mass = &model.structure.mass;
+        let mut b = Matrix3::zeros();
+        for j in 0..3 {
+            self.unit[3 + j] = 1.0;
+            let c = &mut self.columns[j];
+            c.fill(0.0);
+            scratch.add_mass_change_times(model, 1.0, &self.unit, c);
+            mass.add_change_times(&frame.reference, -1.0, &self.unit, c);
+            self.unit[3 + j] = 0.0;
+            b.set_column(j, &c.fixed_rows::<3>(3));
+            self.p.column_mut(j).gemv_tr(1.0, &frame.phi, c, 0.0);
         }
-        for previous in [&mut work.previous_rest, &mut work.previous_rest2] {
-            *previous += &job.history_shift;
-        }
-        // G̃(t_k + τ) ≈ G̃_k + a τ + b τ², extrapolated through the last two or three steps.
-        for k in 0..n_e {
-            let (g0, g1, g2) = (work.rest[k], work.previous_rest[k], work.previous_rest2[k]);
-            (work.slope[k], work.curvature[k]) = match work.history {
-                0 => (0.0, 0.0),
-                1 => ((g0 - g1) / big_h, 0.0),
-                _ => {
-                    ((3.0 * g0 - 4.0 * g1 + g2) / (2.0 * big_h), (g0 - 2.0 * g1 + g2) / (2.0 * big_h * big_h))
-                }
-            };
-        }
-        work.remember_rest();
-        job.rigid_impulse.fill(0.0);
-        for j in 0..self.substeps {
-            let tau = j as f64 * h;
-            // work.feedback holds the feedback at this sub-step's start.
-            job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
-            for k in 0..n_e {
-                let (a, b) = (work.slope[k], work.curvature[k]);
-                let f0 = work.rest[k] + (a + b * tau) * tau + work.feedback[6 + k];
-                let f1 = a + 2.0 * b * tau;
-                let (eta, rate) = (job.eta[k], job.eta_dot[k]);
-                job.eta[k] = self.cos[k] * eta
-                    + self.sin_over_omega[k] * rate
-                    + self.one_minus_cos_over_omega2[k] * f0
-                    + self.ramp[k] * f1
-                    + self.quadratic[k] * b;
-                job.eta_dot[k] = -self.omega_sin[k] * eta
-                    + self.cos[k] * rate
-                    + self.sin_over_omega[k] * f0
-                    + self.one_minus_cos_over_omega2[k] * f1
-                    + 2.0 * self.ramp[k] * b;
+        // R₀ᵀ Φ = (Φᵀ C − Φ_ωᵀ B)ᵀ.
+        for j in 0..3 {
+            for col in 0..self.q.ncols() {
+                let correction: f64 = (0..3).map(|i| b[(i, j)] * self.phi_omega_t[(col, i)]).sum();
+                self.q[(3 + j, col)] = self.p[(col, j)] - correction;
             }
-            self.feedback(job, &job.eta, &job.eta_dot, &mut work.feedback);
-            job.rigid_impulse.axpy(0.5 * h, &work.feedback.rows(0, 6), 1.0);
+        }
+        // I₆ + Q P, by dot products (a dynamic gemm would allocate its packing buffers).
+        let k = Matrix6::from_fn(|i, j| {
+            let qp: f64 = self.q.row(i).iter().zip(self.p.column(j).iter()).map(|(a, b)| a * b).sum();
+            qp + if i == j { 1.0 } else { 0.0 }
+        });
+        let mut z = Vector6::zeros();
+        z.gemv(1.0, &self.q, modal, 0.0);
+        if let Some(solved) = k.lu().solve(&z) {
+            modal.gemv(-1.0, &self.p, &solved, 1.0);
         }
     }
 }
@@ -348,39 +370,6 @@ fn propagator(omega_squared: f64, h: f64) -> [f64; 6] {
     ]
 }
 
-/// The elastic thread's working vectors.
-struct ElasticWork {
-    rest: DVector<f64>,
-    previous_rest: DVector<f64>,
-    previous_rest2: DVector<f64>,
-    /// How many previous steps the history holds (0, 1 or 2).
-    history: usize,
-    slope: DVector<f64>,
-    curvature: DVector<f64>,
-    feedback: DVector<f64>,
-}
-
-impl ElasticWork {
-    fn new(n: usize) -> Self {
-        ElasticWork {
-            rest: DVector::zeros(n),
-            previous_rest: DVector::zeros(n),
-            previous_rest2: DVector::zeros(n),
-            history: 0,
-            slope: DVector::zeros(n),
-            curvature: DVector::zeros(n),
-            feedback: DVector::zeros(6 + n),
-        }
-    }
-
-    /// Pushes the current G̃ into the history.
-    fn remember_rest(&mut self) {
-        std::mem::swap(&mut self.previous_rest, &mut self.previous_rest2);
-        self.previous_rest.copy_from(&self.rest);
-        self.history = (self.history + 1).min(2);
-    }
-}
-
 /// Polls before blocking ([`Handoff`]): a parked thread takes tens of microseconds to wake on
 /// this class of machine, longer than a macro step's work, so each side polls for a bounded
 /// time first — spinning briefly, then yielding, so that an oversubscribed machine still makes
@@ -399,15 +388,14 @@ fn receive_spinning<T>(rx: &Receiver<T>, handoff: Handoff) -> Result<T, crossbea
 }
 
 fn spawn_elastic_thread(
-    oscillators: ElasticOscillators,
+    mut elastic: ElasticThread,
     jobs: Receiver<Box<ElasticJob>>,
     results: Sender<Box<ElasticJob>>,
     handoff: Handoff,
 ) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new().name("gtm-elastic".into()).spawn(move || {
-        let mut work = ElasticWork::new(oscillators.cos.len());
         while let Ok(mut job) = receive_spinning(&jobs, handoff) {
-            oscillators.advance(&mut job, &mut work);
+            elastic.advance(&mut job);
             if results.send(job).is_err() {
                 break;
             }
@@ -430,22 +418,27 @@ pub struct MultiRate {
     rigid_momentum: Vector6<f64>,
     /// Rates of s_r, R and Θ at the last three macro steps, newest first (Adams–Bashforth).
     rigid_history: [Option<RigidRates>; 3],
-    modal_acceleration: DVector<f64>,
-    velocity_rate: DVector<f64>,
+    /// Resolves the change of the mass matrix from M_ref in the modal accelerations.
+    inertia: InertiaCoupling,
     x: DVector<f64>,
     modal: DVector<f64>,
-    balance: DVector<f64>,
     work: DVector<f64>,
     scratch: Scratch,
     job: Option<Box<ElasticJob>>,
     jobs: Option<Sender<Box<ElasticJob>>>,
     results: Receiver<Box<ElasticJob>>,
     thread: Option<JoinHandle<()>>,
+    /// Rebuilds the elastic propagator when the flight condition drifts.
+    refresh: PropagatorRefresh,
+    times: StepTimes,
+    /// [`Self::applied_force`].
+    applied_force: Vector3<f64>,
     omega_max: f64,
     /// Φᵀ ∂b/∂u at the start (N × 4): surface columns per unit q̄, thrust column as is.
     control_effect: DMatrix<f64>,
-    /// The aeroelastic feedback matrices (N × N_e), for correcting the predicted forcing.
-    feedback_full: (DMatrix<f64>, DMatrix<f64>),
+    /// The aeroelastic feedback matrices (N × N_e): the rigid rows of the part of ṡ_r that
+    /// the elastic thread integrates, and the correction of the predicted forcing.
+    feedback: AeroelasticFeedback,
     /// Per mode over one macro step: cos ωH, sin ωH / ω, ω sin ωH, (1 − cos ωH)/ω²,
     /// (H − sin ωH/ω)/ω².
     macro_propagator: Vec<[f64; 6]>,
@@ -455,8 +448,6 @@ pub struct MultiRate {
     predicted: (DVector<f64>, DVector<f64>),
     /// Whether `modal` holds G at the current state (evaluated during the last step).
     forcing_ready: bool,
-    /// The rigid rows of the aeroelastic feedback matrices (6 × N_e each).
-    rigid_feedback: (DMatrix<f64>, DMatrix<f64>),
     previous_controls: Option<Controls>,
     control_change: DVector<f64>,
 }
@@ -472,50 +463,37 @@ impl MultiRate {
         options: MultiRateOptions,
     ) -> Result<Self, MultiRateError> {
         check_options(model, &options)?;
-        let frame = ModalFrame::new(model)?;
+        let frame = ModalFrame::new(model, &x0.rows(StateLayout::ELASTIC, model.n_e()).into_owned())?;
         let layout = StateLayout::of(model);
         let macro_step = 1.0 / options.coupling_rate_hz;
         let mut scratch = Scratch::new(model);
-        let (stiffness_feedback, damping_feedback) =
-            aeroelastic_feedback(model, &frame, x0, u0, env, &mut scratch)?;
+        let feedback = aeroelastic_feedback(model, &frame, x0, u0, env, &mut scratch)?;
         let control_effect = control_effectiveness(model, &frame, x0, u0, env, &mut scratch)?;
         let omega_max = frame.omega_squared.iter().cloned().fold(0.0, f64::max).sqrt();
-        let substeps = elastic_substeps(&options, omega_max);
-        let rigid_feedback =
-            (stiffness_feedback.rows(0, 6).into_owned(), damping_feedback.rows(0, 6).into_owned());
-        let feedback_full = (stiffness_feedback.clone(), damping_feedback.clone());
+        let substeps = options.elastic_substeps;
         let macro_propagator: Vec<[f64; 6]> =
             frame.omega_squared.iter().map(|w2| propagator(*w2, macro_step)).collect();
-        let oscillators = ElasticOscillators::new(
-            &frame.omega_squared,
-            macro_step,
-            substeps,
-            stiffness_feedback,
-            damping_feedback,
-        );
+        let sub_step = macro_step / substeps as f64;
+        let condition = flight_condition(x0, &layout, env, 0.0);
+        let omega_squared = frame.omega_squared.as_slice().to_vec();
+        let propagator = ElasticPropagator::new(&omega_squared, &feedback, condition, sub_step)?;
+        let elastic = ElasticThread::new(macro_step, substeps, Box::new(propagator), &feedback);
+        let refresh =
+            PropagatorRefresh::spawn(omega_squared, feedback.clone(), sub_step, condition, macro_step)?;
         let (job_tx, job_rx) = bounded::<Box<ElasticJob>>(1);
         let (result_tx, result_rx) = bounded::<Box<ElasticJob>>(1);
-        let thread = spawn_elastic_thread(oscillators, job_rx, result_tx, options.handoff)
+        let thread = spawn_elastic_thread(elastic, job_rx, result_tx, options.handoff)
             .map_err(|_| MultiRateError::ElasticThread)?;
         let n_e = layout.n_e;
         let rigid = RigidState::of(&layout, x0);
-        let s = &frame.phi_t_m0 * x0.rows(layout.velocity(), layout.n_dof());
+        let s = &frame.phi_t_m * x0.rows(layout.velocity(), layout.n_dof());
         let eta = frame
             .d
             .clone()
             .lu()
             .solve(&x0.rows(StateLayout::ELASTIC, n_e).into_owned())
             .ok_or(MultiRateError::Modal(ModalError::MassNotPositiveDefinite))?;
-        let job = ElasticJob {
-            forcing: DVector::zeros(n_e),
-            history_shift: DVector::zeros(n_e),
-            eta,
-            eta_dot: s.rows(6, n_e).into_owned(),
-            dynamic_pressure: 0.0,
-            pressure_over_speed: 0.0,
-            prime: false,
-            rigid_impulse: DVector::zeros(6),
-        };
+        let job = ElasticJob::new(eta, s.rows(6, n_e).into_owned());
         let n = layout.n_dof();
         let mut integrator = MultiRate {
             options,
@@ -528,22 +506,22 @@ impl MultiRate {
             euler: rigid.euler,
             rigid_momentum: s.fixed_rows::<6>(0).into_owned(),
             rigid_history: [None, None, None],
-            modal_acceleration: DVector::zeros(n),
-            velocity_rate: DVector::zeros(n),
+            inertia: InertiaCoupling::new(&frame),
             x: x0.clone(),
             modal: DVector::zeros(n),
-            balance: DVector::zeros(n),
             work: DVector::zeros(n),
             scratch,
             job: Some(Box::new(job)),
             jobs: Some(job_tx),
             results: result_rx,
             thread: Some(thread),
+            refresh,
+            times: StepTimes::default(),
+            applied_force: Vector3::zeros(),
             omega_max,
             frame,
             control_effect,
-            rigid_feedback,
-            feedback_full,
+            feedback,
             macro_propagator,
             previous_elastic_forcing: None,
             predicted: (DVector::zeros(n_e), DVector::zeros(n_e)),
@@ -564,7 +542,7 @@ impl MultiRate {
         let x0 = self.x.clone();
         let mut x_dot = DVector::zeros(x0.len());
         crate::dynamics::rhs(model, &x0, u0, env, 0.0, &mut self.scratch, &mut x_dot)?;
-        self.velocity_rate.copy_from(&x_dot.rows(self.layout.velocity(), n));
+        let initial_force = self.scratch.loads().force;
         let d_inverse = self
             .frame
             .d
@@ -576,23 +554,23 @@ impl MultiRate {
             let back = -(j as f64) * self.macro_step;
             self.x = &x0 + &x_dot * back;
             let t = back;
-            let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, t);
-            let pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
+            let condition = flight_condition(&self.x, &self.layout, env, t);
             let eta = &d_inverse * self.x.rows(StateLayout::ELASTIC, n_e);
             let eta_dot =
-                (self.frame.phi_t_m0.rows(6, n_e) * self.x.rows(self.layout.velocity(), n)).into_owned();
+                (self.frame.phi_t_m.rows(6, n_e) * self.x.rows(self.layout.velocity(), n)).into_owned();
             self.modal_forcing(model, u0, env, t, &eta)?;
-            let rest = self.rigid_rest(dynamic_pressure, pressure_over_speed, &eta, &eta_dot);
+            let rest = self.rigid_rest(condition, &eta, &eta_dot);
             let rigid = RigidState::of(&self.layout, &self.x);
             history[j - 1] = Some(RigidRates {
                 momentum: rest,
                 position: rigid.direction_cosines().transpose() * rigid.v,
                 euler: euler_rates(rigid.euler.x, rigid.euler.y, &rigid.omega),
             });
-            self.prime_elastic_history(eta, eta_dot, dynamic_pressure, pressure_over_speed)?;
+            self.prime_elastic_history(eta, eta_dot, condition)?;
         }
         self.rigid_history = history;
         self.x = x0;
+        self.applied_force = initial_force;
         self.previous_controls = Some(*u0);
         Ok(())
     }
@@ -602,8 +580,7 @@ impl MultiRate {
         &mut self,
         eta: DVector<f64>,
         eta_dot: DVector<f64>,
-        dynamic_pressure: f64,
-        pressure_over_speed: f64,
+        condition: AeroelasticCondition,
     ) -> Result<(), MultiRateError> {
         let n_e = self.layout.n_e;
         let mut job = self.job.take().ok_or(MultiRateError::ElasticThread)?;
@@ -611,16 +588,16 @@ impl MultiRate {
         job.forcing.copy_from(&self.modal.rows(6, n_e));
         job.eta.copy_from(&eta);
         job.eta_dot.copy_from(&eta_dot);
-        job.dynamic_pressure = dynamic_pressure;
-        job.pressure_over_speed = pressure_over_speed;
+        job.condition = condition;
         job.prime = true;
         self.jobs
             .as_ref()
             .ok_or(MultiRateError::ElasticThread)?
             .send(job)
             .map_err(|_| MultiRateError::ElasticThread)?;
-        let mut job = receive_spinning(&self.results, Handoff::THROUGHPUT)
-            .map_err(|_| MultiRateError::ElasticThread)?;
+        // A blocking receive: a thread's first blocking wait on a channel allocates its
+        // waiting context once; here, not in a step.
+        let mut job = self.results.recv().map_err(|_| MultiRateError::ElasticThread)?;
         job.prime = false;
         job.eta.copy_from(&eta_now);
         job.eta_dot.copy_from(&eta_dot_now);
@@ -633,10 +610,16 @@ impl MultiRate {
         self.options
     }
 
-    /// Elastic sub-steps per macro step in use: the options' number, raised until the stiffest
-    /// mode turns by at most [`MAX_SUBSTEP_TURN_RAD`] per sub-step.
+    /// Elastic sub-steps per macro step in use: the options' number (the propagation is exact
+    /// at any ω h; the sub-steps re-evaluate the drift of the aeroelastic feedback from the
+    /// propagator's reference condition).
     pub fn elastic_substeps(&self) -> usize {
         self.substeps
+    }
+
+    /// How many times the elastic propagator was rebuilt for a new flight condition.
+    pub fn propagator_refreshes(&self) -> u64 {
+        self.refresh.refreshes()
     }
 
     /// Simulation time, s.
@@ -655,8 +638,7 @@ impl MultiRate {
     }
 
     /// (ω_max H, ω_max h): the stiffest retained mode against the macro step and the elastic
-    /// sub-step (the exact oscillator propagation has no stability limit; the feedback held over
-    /// a sub-step keeps ω_max h within [`MAX_SUBSTEP_TURN_RAD`]).
+    /// sub-step (the exact propagation of the elastic block has no stability limit in either).
     pub fn stiffest_omega_h(&self) -> (f64, f64) {
         (self.omega_max * self.macro_step, self.omega_max * self.macro_step / self.substeps as f64)
     }
@@ -668,11 +650,12 @@ impl MultiRate {
 
     /// Advances one macro step with the controls `u` held.
     pub fn step(&mut self, model: &Model, u: &Controls, env: &Environment) -> Result<(), MultiRateError> {
+        let started = Instant::now();
         let n_e = self.layout.n_e;
-        let (dynamic_pressure, speed) = flight_pressure(&self.x, &self.layout, env, self.time);
-        let pressure_over_speed = if speed > 0.0 { dynamic_pressure / speed } else { 0.0 };
+        let condition = flight_condition(&self.x, &self.layout, env, self.time);
         let mut job = self.job.take().ok_or(MultiRateError::ElasticThread)?;
-        let changed = self.shift_history_to(u, dynamic_pressure, &mut job.history_shift);
+        self.refresh.poll(self.steps, condition, &mut job)?;
+        let changed = self.shift_history_to(u, condition.dynamic_pressure, &mut job.history_shift);
         if !self.forcing_ready {
             self.modal_forcing(model, u, env, self.time, &job.eta)?;
         } else if changed {
@@ -680,15 +663,9 @@ impl MultiRate {
             self.modal += &self.control_change;
         }
         job.forcing.copy_from(&self.modal.rows(6, n_e));
-        job.dynamic_pressure = dynamic_pressure;
-        job.pressure_over_speed = pressure_over_speed;
-        let rigid_rest = self.rigid_rest(dynamic_pressure, pressure_over_speed, &job.eta, &job.eta_dot);
+        job.condition = condition;
+        let rigid_rest = self.rigid_rest(condition, &job.eta, &job.eta_dot);
         let predicted_impulse = (self.modal.fixed_rows::<6>(0) - rigid_rest) * self.macro_step;
-        // Modal accelerations at t_k, for ΔM V̇ of the next step.
-        self.modal_acceleration.copy_from(&self.modal);
-        for k in 0..n_e {
-            self.modal_acceleration[6 + k] -= self.frame.omega_squared[k] * job.eta[k];
-        }
         self.predict_elastic(&job.eta, &job.eta_dot, changed);
         self.jobs
             .as_ref()
@@ -699,28 +676,49 @@ impl MultiRate {
         // predicted elastic state (this step's forcing held over H), corrected with the
         // aeroelastic feedback matrices once the sub-stepped result is back.
         self.advance_rigid(rigid_rest);
-        self.velocity_rate.gemv(1.0, &self.frame.phi, &self.modal_acceleration, 0.0);
         let (eta_p, eta_dot_p) =
             (std::mem::take(&mut self.predicted.0), std::mem::take(&mut self.predicted.1));
         self.assemble(&eta_p, &eta_dot_p, self.rigid_momentum + predicted_impulse);
         let next = self.time + self.macro_step;
+        let balancing = Instant::now();
         self.modal_forcing(model, u, env, next, &eta_p)?;
-        let (q_next, speed_next) = flight_pressure(&self.x, &self.layout, env, next);
-        let job = receive_spinning(&self.results, Handoff::THROUGHPUT)
+        let at_next = flight_condition(&self.x, &self.layout, env, next);
+        let waiting = Instant::now();
+        let mut job = receive_spinning(&self.results, Handoff::THROUGHPUT)
             .map_err(|_| MultiRateError::ElasticThread)?;
-        self.rigid_momentum += job.rigid_impulse.fixed_rows::<6>(0);
+        let received = Instant::now();
+        self.refresh.retire(job.install.take());
+        self.rigid_momentum += Vector6::from_column_slice(&job.rigid_impulse);
         self.predicted = (eta_p, eta_dot_p);
         self.predicted.0 -= &job.eta;
         self.predicted.1 -= &job.eta_dot;
-        let over_speed = if speed_next > 0.0 { q_next / speed_next } else { 0.0 };
-        self.modal.gemv(-q_next, &self.feedback_full.0, &self.predicted.0, 1.0);
-        self.modal.gemv(-over_speed, &self.feedback_full.1, &self.predicted.1, 1.0);
+        self.modal.gemv(-at_next.dynamic_pressure, &self.feedback.stiffness, &self.predicted.0, 1.0);
+        self.modal.gemv(-at_next.pressure_over_speed, &self.feedback.damping, &self.predicted.1, 1.0);
+        self.applied_force.gemv(-at_next.dynamic_pressure, &self.feedback.force_stiffness, &self.predicted.0, 1.0);
+        self.applied_force.gemv(-at_next.pressure_over_speed, &self.feedback.force_damping, &self.predicted.1, 1.0);
         self.assemble(&job.eta, &job.eta_dot, self.rigid_momentum);
+        self.times.record(started, balancing, waiting, received, &job);
         self.job = Some(job);
         self.forcing_ready = true;
         self.time = next;
         self.steps += 1;
         Ok(())
+    }
+
+    /// The applied loads' force resultant (gravity, thrust, aerodynamics) in body axes at the
+    /// current state, N, as the integrator's forcing has it: evaluated at the predicted state
+    /// of the step's force balance and corrected with the aeroelastic feedback for the
+    /// difference from the propagated elastic state. What is left is the rigid part of the
+    /// prediction (its impulse differs from the propagated one by O(H²): 10⁻⁵ of the weight
+    /// in a 0.5° elevator doublet). Before the first step, at the initial state. It saves a
+    /// second force balance per step for the air data and load factor a plant publishes.
+    pub fn applied_force(&self) -> Vector3<f64> {
+        self.applied_force
+    }
+
+    /// Where the steps' time went so far, summed over the steps.
+    pub fn step_times(&self) -> StepTimes {
+        self.times
     }
 
     /// (η, η̇) one macro step ahead under this step's forcing extrapolated linearly from the
@@ -755,19 +753,10 @@ impl MultiRate {
         eta: &DVector<f64>,
     ) -> Result<(), MultiRateError> {
         force_balance(model, &self.x, u, env, t, &mut self.scratch)?;
-        // M₀ V̇ = b − ΔM V̇: one fixed-point pass from the previous step's V̇, then one more
-        // with the V̇ it gives (ΔM is of the order of the deformation, so the error left is
-        // of order ΔM² and does not lag).
-        for pass in 0..2 {
-            self.balance.copy_from(self.scratch.balance());
-            let (m, m0) = (self.scratch.mass_matrix(), model.structure.mass.m0());
-            subtract_mass_change(m, m0, &self.velocity_rate, &mut self.balance);
-            self.modal.gemv_tr(1.0, &self.frame.phi, &self.balance, 0.0);
-            if pass == 0 {
-                // ṡ = G − [0; Ω² η] with G = Φᵀ(b − ΔM V̇), and V̇ = Φ ṡ.
-                self.velocity_rate.gemv(1.0, &self.frame.phi, &self.modal, 0.0);
-            }
-        }
+        self.applied_force = self.scratch.loads().force;
+        // ṡ = Φᵀ M_ref V̇ from M(q_e) V̇ = b, exactly: (I + Φᵀ ΔM Φ) ṡ = Φᵀ b.
+        self.modal.gemv_tr(1.0, &self.frame.phi, self.scratch.balance(), 0.0);
+        self.inertia.solve(model, &self.scratch, &self.frame, &mut self.modal);
         for k in 0..eta.len() {
             self.modal[6 + k] += self.frame.omega_squared[k] * eta[k];
         }
@@ -776,16 +765,10 @@ impl MultiRate {
 
     /// The part of ṡ_r that does not move with the elastic motion: G_r minus the rigid rows of
     /// the aeroelastic feedback at (η, η̇), which the elastic thread integrates instead.
-    fn rigid_rest(
-        &self,
-        dynamic_pressure: f64,
-        pressure_over_speed: f64,
-        eta: &DVector<f64>,
-        eta_dot: &DVector<f64>,
-    ) -> Vector6<f64> {
+    fn rigid_rest(&self, condition: AeroelasticCondition, eta: &DVector<f64>, eta_dot: &DVector<f64>) -> Vector6<f64> {
         let mut rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
-        rest.gemv(-dynamic_pressure, &self.rigid_feedback.0, eta, 1.0);
-        rest.gemv(-pressure_over_speed, &self.rigid_feedback.1, eta_dot, 1.0);
+        rest.gemv(-condition.dynamic_pressure, &self.feedback.stiffness.fixed_rows::<6>(0), eta, 1.0);
+        rest.gemv(-condition.pressure_over_speed, &self.feedback.damping.fixed_rows::<6>(0), eta_dot, 1.0);
         rest
     }
 
@@ -814,8 +797,6 @@ impl MultiRate {
         for rates in self.rigid_history.iter_mut().flatten() {
             rates.momentum += self.control_change.fixed_rows::<6>(0);
         }
-        // The accelerations jump with the controls: V̇ = Φ ṡ moves by Φ Δṡ.
-        self.velocity_rate.gemv(1.0, &self.frame.phi, &self.control_change, 1.0);
         elastic_shift.copy_from(&self.control_change.rows(6, n_e));
         true
     }
@@ -872,19 +853,6 @@ impl Drop for MultiRate {
     }
 }
 
-/// out −= (M − M₀) V̇, using that M − M₀ is zero outside the ω rows and columns (3..6).
-fn subtract_mass_change(m: &DMatrix<f64>, m0: &DMatrix<f64>, v_dot: &DVector<f64>, out: &mut DVector<f64>) {
-    let n = m.nrows();
-    for i in 0..n {
-        let change: f64 = if (3..6).contains(&i) {
-            (0..n).map(|j| (m[(i, j)] - m0[(i, j)]) * v_dot[j]).sum()
-        } else {
-            (3..6).map(|j| (m[(i, j)] - m0[(i, j)]) * v_dot[j]).sum()
-        };
-        out[i] -= change;
-    }
-}
-
 fn check_options(model: &Model, options: &MultiRateOptions) -> Result<(), MultiRateError> {
     if model.options.support != Support::Free {
         return Err(MultiRateError::Support);
@@ -905,27 +873,17 @@ fn check_options(model: &Model, options: &MultiRateOptions) -> Result<(), MultiR
     Ok(())
 }
 
-/// The sub-steps in use: the options' number, or more so that ω_max h ≤ [`MAX_SUBSTEP_TURN_RAD`].
-fn elastic_substeps(options: &MultiRateOptions, omega_max: f64) -> usize {
-    let turn = omega_max / options.coupling_rate_hz;
-    let needed = (turn / MAX_SUBSTEP_TURN_RAD).ceil();
-    if needed.is_finite() && needed > options.elastic_substeps as f64 {
-        needed as usize
-    } else {
-        options.elastic_substeps
-    }
-}
-
-/// q̄ and the airspeed at the body origin.
-fn flight_pressure(x: &DVector<f64>, layout: &StateLayout, env: &Environment, t: f64) -> (f64, f64) {
-    if !env.aerodynamics {
-        return (0.0, 0.0);
-    }
+/// q̄ and q̄/U from the airspeed U at the body origin (zero without aerodynamics).
+fn flight_condition(x: &DVector<f64>, layout: &StateLayout, env: &Environment, t: f64) -> AeroelasticCondition {
     let rigid = RigidState::of(layout, x);
     let wind =
         env.wind.map(|w| rigid.direction_cosines() * w.velocity_ned(&rigid.position, t)).unwrap_or_default();
     let speed = (rigid.v - wind).norm();
-    (0.5 * env.atmosphere.density(-rigid.position.z) * speed * speed, speed)
+    let dynamic_pressure = 0.5 * env.atmosphere.density(-rigid.position.z) * speed * speed;
+    match env.aerodynamics && speed > 0.0 {
+        true => AeroelasticCondition { dynamic_pressure, pressure_over_speed: dynamic_pressure / speed },
+        false => AeroelasticCondition { dynamic_pressure: 0.0, pressure_over_speed: 0.0 },
+    }
 }
 
 /// Φᵀ ∂b/∂u at x0 (N × 4) by central differences: the surface columns per unit q̄ (lift is
@@ -939,7 +897,7 @@ fn control_effectiveness(
     scratch: &mut Scratch,
 ) -> Result<DMatrix<f64>, MultiRateError> {
     let layout = StateLayout::of(model);
-    let (q_bar, _) = flight_pressure(x0, &layout, env, 0.0);
+    let q_bar = flight_condition(x0, &layout, env, 0.0).dynamic_pressure;
     let mut effect = DMatrix::zeros(layout.n_dof(), 4);
     let base = u0.to_array();
     for k in 0..4 {
@@ -969,29 +927,39 @@ fn aeroelastic_feedback(
     u0: &Controls,
     env: &Environment,
     scratch: &mut Scratch,
-) -> Result<(DMatrix<f64>, DMatrix<f64>), MultiRateError> {
+) -> Result<AeroelasticFeedback, MultiRateError> {
     let layout = StateLayout::of(model);
     let n_e = layout.n_e;
-    let (q_bar, speed) = flight_pressure(x0, &layout, env, 0.0);
+    let condition = flight_condition(x0, &layout, env, 0.0);
+    let (q_bar, over_speed) = (condition.dynamic_pressure, condition.pressure_over_speed);
     if q_bar <= 0.0 {
-        return Ok((DMatrix::zeros(layout.n_dof(), n_e), DMatrix::zeros(layout.n_dof(), n_e)));
+        let (zero, force) = (DMatrix::zeros(layout.n_dof(), n_e), Matrix3xX::zeros(n_e));
+        return Ok(AeroelasticFeedback {
+            stiffness: zero.clone(),
+            damping: zero,
+            force_stiffness: force.clone(),
+            force_damping: force,
+        });
     }
     let d_inverse =
         frame.d.clone().try_inverse().ok_or(MultiRateError::Modal(ModalError::MassNotPositiveDefinite))?;
     let aero_only = Environment { gravity: false, ..*env };
     let thrustless = Controls { thrust_n: 0.0, ..*u0 };
+    let n = layout.n_dof();
+    // [G; F]: the modal forcing and the applied force's resultant in body axes.
     let mut elastic_forcing = |x: &DVector<f64>| -> Result<DVector<f64>, MultiRateError> {
         force_balance(model, x, &thrustless, &aero_only, 0.0, scratch)?;
-        let b = scratch.balance().clone();
-        let mut g = frame.phi.transpose() * b;
+        let mut out = DVector::zeros(n + 3);
+        out.rows_mut(0, n).gemv_tr(1.0, &frame.phi, scratch.balance(), 0.0);
         let eta = &d_inverse * x.rows(StateLayout::ELASTIC, n_e);
         for k in 0..n_e {
-            g[6 + k] += frame.omega_squared[k] * eta[k];
+            out[6 + k] += frame.omega_squared[k] * eta[k];
         }
-        Ok(g)
+        out.fixed_rows_mut::<3>(n).copy_from(&scratch.loads().force);
+        Ok(out)
     };
-    let mut stiffness = DMatrix::zeros(layout.n_dof(), n_e);
-    let mut damping = DMatrix::zeros(layout.n_dof(), n_e);
+    let mut stiffness = DMatrix::zeros(n + 3, n_e);
+    let mut damping = DMatrix::zeros(n + 3, n_e);
     let delta = 1e-4;
     for k in 0..n_e {
         let mut plus = x0.clone();
@@ -1006,8 +974,13 @@ fn aeroelastic_feedback(
         let velocity = frame.phi.column(6 + k);
         plus.rows_mut(layout.velocity(), layout.n_dof()).axpy(delta, &velocity, 1.0);
         minus.rows_mut(layout.velocity(), layout.n_dof()).axpy(-delta, &velocity, 1.0);
-        let d = (elastic_forcing(&plus)? - elastic_forcing(&minus)?) / (2.0 * delta * q_bar / speed);
+        let d = (elastic_forcing(&plus)? - elastic_forcing(&minus)?) / (2.0 * delta * over_speed);
         damping.set_column(k, &d);
     }
-    Ok((stiffness, damping))
+    Ok(AeroelasticFeedback {
+        force_stiffness: stiffness.fixed_rows::<3>(n).into_owned(),
+        force_damping: damping.fixed_rows::<3>(n).into_owned(),
+        stiffness: stiffness.rows(0, n).into_owned(),
+        damping: damping.rows(0, n).into_owned(),
+    })
 }

@@ -1,4 +1,4 @@
-//! The plant process `gtm-plant` (SYSTEM.md "Timing modes of the plant"): the multi-rate
+//! The plant process `gtm-plant` (docs/runtime.md §3): the multi-rate
 //! simulator behind iceoryx2 services. Each step it publishes the state, obtains the command
 //! that answers it, and integrates one macro step.
 //!
@@ -21,7 +21,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector3};
 use schemas::config::{FailsafeHold, PlantRuntime};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
@@ -29,7 +29,7 @@ use schemas::wire::{
     plant_flags, reject, Command, PlantState, PlantStatus, MAX_BEAMS, MAX_ELASTIC, MAX_MODES,
 };
 
-use crate::dynamics::{flight_data, ControlLimits, Controls, Environment, RigidState, Scratch, StateLayout};
+use crate::dynamics::{air_data, ControlLimits, Controls, Environment, RigidState, StateLayout};
 use crate::integrate::{Handoff, MultiRate, MultiRateOptions};
 use crate::modal::vacuum_modes;
 use crate::sim::inputs::controls_at;
@@ -107,19 +107,26 @@ impl From<SimError> for PlantError {
     }
 }
 
-/// Loads a flight scenario: the file, or the built-in flight.
-pub fn load_flight(path: Option<&Path>) -> Result<(Scenario, String, PathBuf), SimError> {
-    match path {
+/// Loads a flight scenario: the file, or the built-in flight; `model_order` replaces its
+/// `[model] n` (checked as the file's value is).
+pub fn load_flight(path: Option<&Path>, model_order: Option<usize>) -> Result<(Scenario, String, PathBuf), SimError> {
+    let (mut scenario, mut source, base) = match path {
         Some(p) => {
             let scenario = Scenario::from_file(p)?;
             let base = p.parent().map(Path::to_path_buf).unwrap_or_default();
-            Ok((scenario, p.display().to_string(), base))
+            (scenario, p.display().to_string(), base)
         }
         None => {
             let source = "built-in flight.toml";
-            Ok((Scenario::from_toml_str(DEFAULT_FLIGHT, source)?, source.to_string(), PathBuf::from(".")))
+            (Scenario::from_toml_str(DEFAULT_FLIGHT, source)?, source.to_string(), PathBuf::from("."))
         }
+    };
+    if let Some(n) = model_order {
+        scenario.model.n = n;
+        source = format!("{source} with --n {n}");
+        scenario.validate(&source)?;
     }
+    Ok((scenario, source, base))
 }
 
 /// The admissible command ranges [F_e, δa, δe, δr] of a flight: the scenario's `[plant.limits]`,
@@ -174,7 +181,6 @@ struct Plant<'a> {
     status_tx: services::Sender<PlantStatus>,
     gate: CommandGate,
     stats: Stats,
-    scratch: Scratch,
     projection: DMatrix<f64>,
     sample: Box<PlantState>,
     status: Box<PlantStatus>,
@@ -219,7 +225,6 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         status_tx: services::plant_status_sender(&node)?,
         gate: CommandGate::new(ranges),
         stats: Stats::default(),
-        scratch: Scratch::new(&p.model),
         projection,
         sample: Box::default(),
         status: Box::default(),
@@ -269,7 +274,7 @@ impl Plant<'_> {
         let mut rows = Vec::with_capacity(columns.len() * (steps / log_every + 2) as usize);
         let mut interrupted = false;
         let mut diverged_at_s = None;
-        self.publish_state(0, integrator.state(), 0.0, 0)?;
+        self.publish_state(0, &integrator, 0.0, 0)?;
         let mut clock: Option<Instant> = None;
         // The wall time counts from the first answer (not the controller's start-up).
         let mut started: Option<Instant> = None;
@@ -302,7 +307,9 @@ impl Plant<'_> {
             if k % log_every == 0 {
                 push_log_row(&mut rows, &self.sample, &u);
             }
+            let integrating = Instant::now();
             integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
+            let integrated = integrating.elapsed();
             if !integrator.state().iter().all(|v| v.is_finite()) {
                 diverged_at_s = Some(t + period);
                 break;
@@ -310,7 +317,7 @@ impl Plant<'_> {
             self.stats.steps += 1;
             k += 1;
             let flags = if k == steps { plant_flags::FINISHED } else { 0 };
-            let published = self.publish_state(k, integrator.state(), k as f64 * period, flags)?;
+            let published = self.publish_state(k, &integrator, k as f64 * period, flags)?;
             self.stats.step_compute.record(published.duration_since(computing).as_nanos() as u64);
             if let (Mode::Realtime, Some(t0)) = (self.mode, clock) {
                 let overrun = self.record_lateness(t0, k, period, published);
@@ -325,6 +332,8 @@ impl Plant<'_> {
             if run.verbose && k % (steps / 20).max(1) == 0 {
                 eprint!("\rgtm-plant: {:5.1} s of {:.1} s", k as f64 * period, run.duration_s);
             }
+            self.stats.integrator_step.record(integrated.as_nanos() as u64);
+            self.stats.step_overhead.record((computing.elapsed() - integrated).as_nanos() as u64);
         }
         if steps > 0 && k == steps {
             push_log_row(&mut rows, &self.sample, &self.applied.0);
@@ -479,9 +488,10 @@ impl Plant<'_> {
         self.applied.0
     }
 
-    /// Fills and publishes the state sample of step `k`; returns when it was sent.
-    fn publish_state(&mut self, k: u64, x: &DVector<f64>, t: f64, flags: u32) -> Result<Instant, PlantError> {
-        self.fill_sample(x, t)?;
+    /// Fills and publishes the state sample of step `k` from the integrator; returns when it
+    /// was sent.
+    fn publish_state(&mut self, k: u64, integrator: &MultiRate, t: f64, flags: u32) -> Result<Instant, PlantError> {
+        self.fill_sample(integrator.state(), &integrator.applied_force(), t);
         let s = &mut self.sample;
         s.header.sequence = k + 1;
         s.flags = flags
@@ -498,11 +508,11 @@ impl Plant<'_> {
         Ok(sent)
     }
 
-    /// The state's quantities (allocation-free).
-    fn fill_sample(&mut self, x: &DVector<f64>, t: f64) -> Result<(), PlantError> {
+    /// The state's quantities (allocation-free; the load factor and specific force from the
+    /// integrator's applied force, without a force balance of its own).
+    fn fill_sample(&mut self, x: &DVector<f64>, force: &Vector3<f64>, t: f64) {
         let model = &self.p.model;
-        let air = flight_data(model, x, &self.applied.0, &self.env, t, &mut self.scratch)
-            .map_err(SimError::Dynamics)?;
+        let air = air_data(model, x, force, &self.env, t);
         let layout = StateLayout::of(model);
         let r = RigidState::of(&layout, x);
         let s = &mut self.sample;
@@ -536,7 +546,6 @@ impl Plant<'_> {
             s.tip_deflection_m[i] = sensor.tip_deflection_of(q);
             s.root_bending_moment_nm[i] = sensor.root_bending_moment_of(q);
         }
-        Ok(())
     }
 
     fn publish_status(&mut self, t: f64, finished: bool) -> Result<(), PlantError> {
@@ -607,6 +616,9 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "step_lateness_us": us(s.step_lateness.quantiles()),
         "wake_lateness_us": us(s.wake_lateness.quantiles()),
         "step_compute_us": us(s.step_compute.quantiles()),
+        "integrator_step_us": us(s.integrator_step.quantiles()),
+        "step_overhead_us": us(s.step_overhead.quantiles()),
+        "overhead_ratio": s.overhead_ratio(),
         "latency_samples": s.round_trip.len(),
         "omega_h": {"macro": r.omega_h.0, "elastic": r.omega_h.1},
     })
@@ -656,6 +668,12 @@ pub fn print_summary(r: &PlantReport, mode: Mode) {
         q(&s.controller_compute)
     );
     eprintln!("  controller→plant {}", q(&s.controller_to_plant));
+    eprintln!(
+        "  integrator step {}; the rest of the step {} (ratio {:.3} at p50)",
+        q(&s.integrator_step),
+        q(&s.step_overhead),
+        s.overhead_ratio()
+    );
     if mode == Mode::Realtime {
         eprintln!("  step lateness: {}", q(&s.step_lateness));
         eprintln!("  wake lateness: {}; step compute {}", q(&s.wake_lateness), q(&s.step_compute));

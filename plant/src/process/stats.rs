@@ -78,6 +78,12 @@ pub struct Stats {
     pub wake_lateness: Latency,
     /// Integration of one step plus the state sample (deadline to publication, minus the wake).
     pub step_compute: Latency,
+    /// The integrator's macro step alone.
+    pub integrator_step: Latency,
+    /// The rest of a step's work beside the integrator and the wait for the command: the
+    /// command's gate and the controls, the state sample (air data, loads, tip deflections,
+    /// modal amplitudes), publishing it, the log row, the statistics and the status.
+    pub step_overhead: Latency,
 }
 
 impl Stats {
@@ -87,6 +93,15 @@ impl Stats {
             return 0.0;
         }
         self.deadline_misses as f64 / self.steps as f64
+    }
+
+    /// The step's work beside the integrator over the integrator's step, at their medians.
+    pub fn overhead_ratio(&self) -> f64 {
+        let integrator = self.integrator_step.quantiles()[0];
+        if integrator == 0 {
+            return 0.0;
+        }
+        self.step_overhead.quantiles()[0] as f64 / integrator as f64
     }
 
     /// Copies the counters and quantiles into a status sample.

@@ -247,8 +247,9 @@ pub struct IntegratorSection {
     pub kind: IntegratorKind,
     /// Coupling rate: the rate at which controls are sampled (and the multi-rate macro step), Hz.
     pub coupling_rate_hz: f64,
-    /// Elastic sub-steps per macro step (multirate), at least: the integrator raises it until
-    /// the stiffest mode turns by at most 1 rad per sub-step (`integrate::MAX_SUBSTEP_TURN_RAD`).
+    /// Elastic sub-steps per macro step (multirate): how often the elastic thread re-evaluates
+    /// the drift of the aeroelastic feedback from its propagator's reference condition (the
+    /// propagation itself is exact at any step; docs/model.md §15). Default 1.
     pub elastic_substeps: usize,
     /// RK4 step, s (must divide the macro step).
     pub rk4_step_s: f64,
@@ -263,7 +264,7 @@ impl Default for IntegratorSection {
         Self {
             kind: IntegratorKind::Multirate,
             coupling_rate_hz: 1000.0,
-            elastic_substeps: 4,
+            elastic_substeps: crate::integrate::DEFAULT_ELASTIC_SUBSTEPS,
             rk4_step_s: 1e-4,
             relative_tolerance: 1e-8,
             absolute_tolerance: 1e-9,

@@ -253,35 +253,102 @@ impl MassMatrix {
         &self.s1
     }
 
-    /// Ṁ V for V = [v, ω, q̇_e] at q_e, into `out` (N): only the ω rows and columns of M vary,
-    /// so with ċ = S₁ q̇ and Ṡ = d/dt Σ m p pᵀ:
+    /// Forms the q_e-dependent products of the current evaluation into `terms`: the nine
+    /// sparse products G_ab q_e, W_a q_e and W_a q̇_e (each formed once, then read by M(q_e), Ṁ V
+    /// and ∂T/∂q_e alike), the first and second moments of mass and their rates.
+    pub fn terms_into(&self, q: &DVector<f64>, q_dot: &DVector<f64>, terms: &mut MassTerms) {
+        for (k, g) in self.g_sym.iter().enumerate() {
+            terms.g_q[k].fill(0.0);
+            g.gemv_add(1.0, q.as_slice(), terms.g_q[k].as_mut_slice());
+        }
+        for a in 0..3 {
+            terms.w_q[a].fill(0.0);
+            self.w[a].gemv_add(1.0, q.as_slice(), terms.w_q[a].as_mut_slice());
+            terms.w_q_dot[a].fill(0.0);
+            self.w[a].gemv_add(1.0, q_dot.as_slice(), terms.w_q_dot[a].as_mut_slice());
+        }
+        terms.first_moment = self.first_moment(q);
+        terms.first_moment_rate = &self.s1 * q_dot;
+        // Σ m p pᵀ = S₀ + L q + (L q)ᵀ + [½ qᵀ G_ab q]; its rate with q̇ᵀ G_ab q (G symmetric).
+        terms.second_moment = self.second_moment0;
+        for (k, &(a, b)) in PAIRS.iter().enumerate() {
+            let value = row_dot(&self.l_sym[k], q) + 0.5 * q.dot(&terms.g_q[k]);
+            let rate = row_dot(&self.l_sym[k], q_dot) + q_dot.dot(&terms.g_q[k]);
+            terms.second_moment[(a, b)] += value;
+            terms.second_moment_rate[(a, b)] = rate;
+            if a != b {
+                terms.second_moment[(b, a)] += value;
+                terms.second_moment_rate[(b, a)] = rate;
+            }
+        }
+    }
+
+    /// M(q_e) a into `out` (N), from the evaluation's `terms` without forming M: M₀ a plus the
+    /// change of the ω rows and columns, whose v–ω block is −[Δc]×, ω–ω block
+    /// tr(ΔS) I − ΔS and ω–q̇ rows −(W_a q)ᵀ (Δc, ΔS: the moments' change from q_e = 0).
+    pub fn times(&self, terms: &MassTerms, a: &DVector<f64>, out: &mut DVector<f64>) {
+        out.gemv(1.0, &self.m0, a, 0.0);
+        self.add_change_times(terms, 1.0, a, out);
+    }
+
+    /// out += α (M(q_e) − M₀) a, from the evaluation's `terms` (O(N)).
+    pub fn add_change_times(&self, terms: &MassTerms, alpha: f64, a: &DVector<f64>, out: &mut DVector<f64>) {
+        let n_e = terms.w_q[0].len();
+        let dc = terms.first_moment - self.first_moment0;
+        let ds = terms.second_moment - self.second_moment0;
+        let a_v: Vector3<f64> = a.fixed_rows::<3>(0).into_owned();
+        let a_w: Vector3<f64> = a.fixed_rows::<3>(3).into_owned();
+        let a_e = a.rows(6, n_e);
+        let top = -dc.cross(&a_w);
+        let mut middle = dc.cross(&a_v) + (Matrix3::identity() * ds.trace() - ds) * a_w;
+        for k in 0..3 {
+            middle[k] -= terms.w_q[k].dot(&a_e);
+        }
+        let mut rows = out.fixed_rows_mut::<3>(0);
+        rows.axpy(alpha, &top, 1.0);
+        let mut rows = out.fixed_rows_mut::<3>(3);
+        rows.axpy(alpha, &middle, 1.0);
+        let mut elastic = out.rows_mut(6, n_e);
+        for k in 0..3 {
+            elastic.axpy(-alpha * a_w[k], &terms.w_q[k], 1.0);
+        }
+    }
+
+    /// The dense M(q_e) into `out` (N × N), Eq. (14), from the evaluation's `terms`: the
+    /// ω–q̇ block is the constant part plus the rows qᵀ W_a = −(W_a q)ᵀ.
+    pub fn assemble_into(&self, terms: &MassTerms, out: &mut DMatrix<f64>) {
+        out.copy_from(&self.m0);
+        self.write_rotation_blocks(out, terms.first_moment, terms.second_moment);
+        let n = out.nrows();
+        for a in 0..3 {
+            for (k, w) in terms.w_q[a].iter().enumerate() {
+                out[(6 + k, 3 + a)] -= w;
+                out[(3 + a, 6 + k)] = out[(6 + k, 3 + a)];
+            }
+        }
+        debug_assert_eq!(n, 6 + terms.w_q[0].len());
+    }
+
+    /// Ṁ V for V = [v, ω, q̇_e] into `out` (N), from the evaluation's `terms`: only the ω rows
+    /// and columns of M vary, so with ċ = S₁ q̇ and Ṡ = d/dt Σ m p pᵀ:
     /// (ṀV)_v = −ċ × ω, (ṀV)_ω = ċ × v + (tr Ṡ I − Ṡ) ω, (ṀV)_e = −Σ_a ω_a W_a q̇.
     pub fn rate_times_velocity(
         &self,
-        q: &DVector<f64>,
+        terms: &MassTerms,
         v: &Vector3<f64>,
         omega: &Vector3<f64>,
-        q_dot: &DVector<f64>,
         out: &mut DVector<f64>,
     ) {
-        let c_dot = &self.s1 * q_dot;
-        let mut s_dot = Matrix3::zeros();
-        for (k, &(a, b)) in PAIRS.iter().enumerate() {
-            let value = self.l_sym[k].dot(&q_dot.transpose())
-                + self.g_sym[k].bilinear(q_dot.as_slice(), q.as_slice());
-            s_dot[(a, b)] = value;
-            s_dot[(b, a)] = value;
-        }
+        let (c_dot, s_dot) = (terms.first_moment_rate, terms.second_moment_rate);
         let top = -c_dot.cross(omega);
         let middle = c_dot.cross(v) + (Matrix3::identity() * s_dot.trace() - s_dot) * omega;
         out.fixed_rows_mut::<3>(0).copy_from(&top);
         out.fixed_rows_mut::<3>(3).copy_from(&middle);
-        let elastic = &mut out.as_mut_slice()[6..6 + q.len()];
+        let n_e = terms.w_q_dot[0].len();
+        let mut elastic = out.rows_mut(6, n_e);
         elastic.fill(0.0);
         for a in 0..3 {
-            if omega[a] != 0.0 {
-                self.w[a].gemv_add(-omega[a], q_dot.as_slice(), elastic);
-            }
+            elastic.axpy(-omega[a], &terms.w_q_dot[a], 1.0);
         }
     }
 
@@ -290,53 +357,23 @@ impl MassMatrix {
         self.first_moment0 + &self.s1 * q
     }
 
-    /// Σ m p pᵀ at q_e: S₀ + L q + (L q)ᵀ + [qᵀ H_ab q], with qᵀ H_ab q = ½ qᵀ G_ab q.
-    pub fn second_moment(&self, q: &DVector<f64>) -> Matrix3<f64> {
-        let mut s = self.second_moment0;
-        for (k, &(a, b)) in PAIRS.iter().enumerate() {
-            let value =
-                self.l_sym[k].dot(&q.transpose()) + 0.5 * self.g_sym[k].bilinear(q.as_slice(), q.as_slice());
-            s[(a, b)] += value;
-            if a != b {
-                s[(b, a)] += value;
-            }
-        }
-        s
-    }
-
-    /// M(q_e) into `out` (N × N), Eq. (14); no loop over points and no allocation.
-    ///
-    /// The ω–q̇ block is the constant part plus the rows qᵀ W_a = −(W_a q)ᵀ.
-    pub fn eval_into(&self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
-        out.copy_from(&self.m0);
-        self.write_rotation_blocks(out, self.first_moment(q), self.second_moment(q));
-        let (n, n_e) = (out.nrows(), q.len());
-        for a in 0..3 {
-            // The q̇–ω column a gains −W_a q (contiguous in column-major storage); mirror it.
-            let column = &mut out.as_mut_slice()[(3 + a) * n + 6..(3 + a) * n + 6 + n_e];
-            self.w[a].gemv_add(-1.0, q.as_slice(), column);
-            for k in 0..n_e {
-                out[(3 + a, 6 + k)] = out[(6 + k, 3 + a)];
-            }
-        }
-    }
-
-    /// M(q_e) as a new matrix.
+    /// M(q_e) as a new matrix (allocates; the equations of motion use [`Self::terms_into`]).
     pub fn eval(&self, q: &DVector<f64>) -> DMatrix<f64> {
+        let mut terms = MassTerms::new(q.len());
+        self.terms_into(q, &DVector::zeros(q.len()), &mut terms);
         let mut out = self.m0.clone();
-        self.eval_into(q, &mut out);
+        self.assemble_into(&terms, &mut out);
         out
     }
 
     /// ∂T/∂q_e = Σ m Pᵀ (v_P × ω) with v_P = v + ω × p + P q̇ (Eq. 35's centripetal and
-    /// Coriolis terms), from the precomputed sums:
+    /// Coriolis terms), from the precomputed sums and the evaluation's `terms`:
     /// S₁ᵀ(v × ω) + Σ_ab Ω_ab (L_ba + H_ab q) + Σ_a ω_a W_a q̇, Ω = |ω|² I − ω ωᵀ.
     pub fn kinetic_gradient(
         &self,
-        q: &DVector<f64>,
+        terms: &MassTerms,
         v: &Vector3<f64>,
         omega: &Vector3<f64>,
-        q_dot: &DVector<f64>,
         out: &mut DVector<f64>,
     ) {
         out.gemv_tr(1.0, &self.s1, &v.cross(omega), 0.0);
@@ -344,15 +381,12 @@ impl MassMatrix {
         // Ω is symmetric: Σ_ab Ω_ab X_ab = Σ_{a≤b} Ω_ab (X_ab + X_ba) / (2 if a = b).
         for (k, &(a, b)) in PAIRS.iter().enumerate() {
             let weight = big_omega[(a, b)] * if a == b { 0.5 } else { 1.0 };
-            if weight != 0.0 {
-                out.axpy(weight, &self.l_sym[k].transpose(), 1.0);
-                self.g_sym[k].gemv_add(weight, q.as_slice(), out.as_mut_slice());
+            for ((o, l), g) in out.iter_mut().zip(self.l_sym[k].iter()).zip(terms.g_q[k].iter()) {
+                *o += weight * (l + g);
             }
         }
         for a in 0..3 {
-            if omega[a] != 0.0 {
-                self.w[a].gemv_add(omega[a], q_dot.as_slice(), out.as_mut_slice());
-            }
+            out.axpy(omega[a], &terms.w_q_dot[a], 1.0);
         }
     }
 
@@ -360,7 +394,9 @@ impl MassMatrix {
     pub fn mass_properties(&self, q: &DVector<f64>) -> MassProperties {
         let mass_kg = self.total_mass;
         let cg_m = self.first_moment(q) / mass_kg;
-        let s = self.second_moment(q);
+        let mut terms = MassTerms::new(q.len());
+        self.terms_into(q, &DVector::zeros(q.len()), &mut terms);
+        let s = terms.second_moment;
         let inertia_origin_kgm2 = Matrix3::identity() * s.trace() - s + self.inertia_sum;
         let parallel_axis = (Matrix3::identity() * cg_m.norm_squared() - cg_m * cg_m.transpose()) * mass_kg;
         MassProperties {
@@ -369,6 +405,44 @@ impl MassMatrix {
             inertia_origin_kgm2,
             inertia_cg_kgm2: inertia_origin_kgm2 - parallel_axis,
         }
+    }
+}
+
+/// The products of M(q_e)'s varying parts with one evaluation's q_e and q̇_e
+/// ([`MassMatrix::terms_into`]): sized once, no allocation per evaluation.
+#[derive(Clone, Debug)]
+pub struct MassTerms {
+    /// G_ab q_e for the pairs a ≤ b.
+    g_q: [DVector<f64>; 6],
+    /// W_a q_e.
+    w_q: [DVector<f64>; 3],
+    /// W_a q̇_e.
+    w_q_dot: [DVector<f64>; 3],
+    /// c = Σ m p and ċ.
+    first_moment: Vector3<f64>,
+    first_moment_rate: Vector3<f64>,
+    /// S = Σ m p pᵀ and Ṡ.
+    second_moment: Matrix3<f64>,
+    second_moment_rate: Matrix3<f64>,
+}
+
+impl MassTerms {
+    /// Buffers for N_e elastic coordinates.
+    pub fn new(n_e: usize) -> Self {
+        MassTerms {
+            g_q: std::array::from_fn(|_| DVector::zeros(n_e)),
+            w_q: std::array::from_fn(|_| DVector::zeros(n_e)),
+            w_q_dot: std::array::from_fn(|_| DVector::zeros(n_e)),
+            first_moment: Vector3::zeros(),
+            first_moment_rate: Vector3::zeros(),
+            second_moment: Matrix3::zeros(),
+            second_moment_rate: Matrix3::zeros(),
+        }
+    }
+
+    /// Σ m p at the evaluation's q_e.
+    pub fn first_moment(&self) -> Vector3<f64> {
+        self.first_moment
     }
 }
 
@@ -386,6 +460,11 @@ fn omega_e_constant(points: &PointSet, l: &[[RowDVector<f64>; 3]; 3]) -> Matrix3
         block.set_row(a, &row);
     }
     block
+}
+
+/// A row times a column of the same length, without forming a transpose.
+fn row_dot(row: &RowDVector<f64>, column: &DVector<f64>) -> f64 {
+    row.iter().zip(column.iter()).map(|(a, b)| a * b).sum()
 }
 
 /// The index pairs (a, b), a ≤ b, of the symmetric sums: diagonal first.

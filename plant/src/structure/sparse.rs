@@ -48,20 +48,20 @@ impl SparseRows {
             y[row] += alpha * dot(&self.values[offset..offset + len], &x[col..col + len]);
         }
     }
-
-    /// xᵀ M y.
-    pub fn bilinear(&self, x: &[f64], y: &[f64]) -> f64 {
-        self.runs
-            .iter()
-            .map(|&(row, col, offset, len)| {
-                x[row] * dot(&self.values[offset..offset + len], &y[col..col + len])
-            })
-            .sum()
-    }
 }
 
+/// Σ aᵢ bᵢ with four partial sums, which the compiler keeps in vector registers (a single
+/// running sum is a serial chain of additions that it may not reorder).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    let mut sums = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for l in 0..4 {
+            sums[l] += x[l] * y[l];
+        }
+    }
+    (sums[0] + sums[1]) + (sums[2] + sums[3]) + tail
 }
 
 #[cfg(test)]
@@ -76,11 +76,9 @@ mod tests {
         let s = SparseRows::from_dense(&m);
         assert!(s.nonzeros() < 49);
         let x = DVector::from_fn(7, |i, _| (i as f64).sin());
-        let y = DVector::from_fn(7, |i, _| (i as f64 * 0.7).cos());
         let mut out = vec![1.0; 7];
         s.gemv_add(2.0, x.as_slice(), &mut out);
         let expected = DVector::from_element(7, 1.0) + &m * &x * 2.0;
         assert!((DVector::from_vec(out) - expected).amax() < 1e-12);
-        assert!((s.bilinear(x.as_slice(), y.as_slice()) - x.dot(&(&m * &y))).abs() < 1e-12);
     }
 }
