@@ -81,6 +81,15 @@ fn lockstep_ten_thousand_steps_lose_and_duplicate_nothing_and_round_trip_under_a
     assert!(number(&f.plant, &["latency_samples"]) >= steps);
     let p99 = number(&f.plant, &["round_trip_us", "p99"]);
     assert!(p99 < 1000.0, "round trip p99 {p99} µs");
+    // The plant's own work beside the integrator (the state sample, publishing it, the log row,
+    // the statistics) is at most a quarter of the integrator's step, at their medians.
+    let overhead = number(&f.plant, &["overhead_ratio"]);
+    println!(
+        "lockstep: integrator step p50 {} µs, the rest of the step p50 {} µs (ratio {overhead:.3})",
+        number(&f.plant, &["integrator_step_us", "p50"]),
+        number(&f.plant, &["step_overhead_us", "p50"])
+    );
+    assert!(overhead < 0.25, "the plant's work beside the integrator is {overhead} of its step");
     // The log's time column advances by exactly one log period: no step lost or repeated.
     let log = String::from_utf8(read(&f.dir, "log.csv")).unwrap();
     let times: Vec<f64> =

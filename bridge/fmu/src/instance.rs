@@ -13,7 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{DMatrix, DVector};
-use plant::dynamics::{outputs, Controls, Environment, Scratch};
+use plant::dynamics::{outputs, Controls, Scratch};
 use plant::fmi::{self, vr};
 use plant::integrate::{Handoff, MultiRate, MultiRateOptions};
 use plant::modal::vacuum_modes;
@@ -279,7 +279,7 @@ impl Instance {
             .map_err(|e| error(parameter_message(&e.to_string())))?;
         let prepared = Box::new(prepared);
         let model = &prepared.model;
-        let env = Environment { wind: Some(&prepared.wind), ..Environment::default() };
+        let env = prepared.environment();
         let i = &prepared.scenario.integrator;
         let options = MultiRateOptions {
             coupling_rate_hz: i.coupling_rate_hz,
@@ -335,7 +335,7 @@ impl Instance {
                 )));
             }
             let p = &flight.prepared;
-            let env = Environment { wind: Some(&p.wind), ..Environment::default() };
+            let env = p.environment();
             let u = Self::controls(&p.trim.controls, &inputs);
             for _ in 0..count as u64 {
                 flight.integrator.step(&p.model, &u, &env).map_err(|e| error(format!("DoStep: {e}")))?;
@@ -492,7 +492,7 @@ impl Flight {
             return Ok(());
         }
         let p = &self.prepared;
-        let env = Environment { wind: Some(&p.wind), ..Environment::default() };
+        let env = p.environment();
         let u = Instance::controls(&p.trim.controls, inputs);
         let t = start_time + self.steps as f64 * self.macro_step;
         let x: &DVector<f64> = self.integrator.state();

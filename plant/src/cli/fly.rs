@@ -344,13 +344,14 @@ fn report(
     }
     let _ = writeln!(
         t,
-        "plant step     compute {}; integrator p50 {:.1} µs, p99 {:.1} µs; the rest of the step p50 {:.1} µs, p99 {:.1} µs (ratio {:.3})",
+        "plant step     compute {}; integrator p50 {:.1} µs, p99 {:.1} µs; the rest of the step p50 {:.1} µs, p99 {:.1} µs (ratio {:.3}); publishing p50 {:.1} µs",
         q("step_compute_us"),
         f(&plant, &["integrator_step_us", "p50"]),
         f(&plant, &["integrator_step_us", "p99"]),
         f(&plant, &["step_overhead_us", "p50"]),
         f(&plant, &["step_overhead_us", "p99"]),
-        f(&plant, &["overhead_ratio"])
+        f(&plant, &["overhead_ratio"]),
+        f(&plant, &["publishing_us", "p50"])
     );
     let _ = writeln!(
         t,

@@ -79,7 +79,7 @@
 
 use std::fmt;
 use std::thread::JoinHandle;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, Sender};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Matrix6, Vector3, Vector6};
@@ -124,19 +124,32 @@ impl Default for MultiRateOptions {
 /// thread takes to wake, which matters when steps follow each other back to back (batch runs,
 /// lockstep); a real-time loop that sleeps most of each period should block almost at once, so
 /// that the polling does not take a core from the other processes.
+///
+/// With `lead`, the elastic thread expects its jobs one macro step of wall time apart, as a
+/// real-time plant sends them: it blocks until `lead` before the next is due and polls from
+/// then on (for at most twice `lead`, then blocks), so that it is awake when the job comes —
+/// waking a parked thread from an idle core took 100–200 µs on a 2-core VM, more than the
+/// step's force balance it should overlap. Jobs that come earlier (lockstep faster than real
+/// time) find it blocked and wake it as without `lead`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Handoff {
     /// Busy polls.
     pub spins: u32,
     /// Yielding polls after the busy ones.
     pub yields: u32,
+    /// Real time: be polling this long before the next job is due.
+    pub lead: Option<Duration>,
 }
 
 impl Handoff {
     /// Steps back to back: poll for a while.
-    pub const THROUGHPUT: Self = Self { spins: 2_000, yields: 2_000 };
-    /// Paced steps with idle time between: block after a short spin.
-    pub const PACED: Self = Self { spins: 200, yields: 0 };
+    pub const THROUGHPUT: Self = Self { spins: 2_000, yields: 2_000, lead: None };
+    /// Paced steps with idle time between (lockstep, whose steps wait for the controller):
+    /// block after a short spin.
+    pub const PACED: Self = Self { spins: 200, yields: 0, lead: None };
+    /// Real time at the coupling rate: block, but be awake and polling 150 µs before the next
+    /// job is due.
+    pub const REAL_TIME: Self = Self { spins: 200, yields: 0, lead: Some(Duration::from_micros(150)) };
 }
 
 /// Why the production integrator cannot run.
@@ -387,14 +400,47 @@ fn receive_spinning<T>(rx: &Receiver<T>, handoff: Handoff) -> Result<T, crossbea
     rx.recv()
 }
 
+/// Waits for a job due one `period` after `last` ([`Handoff::lead`]): blocks until `lead`
+/// before it is due, then polls until twice `lead` after that, then blocks.
+fn receive_anticipating<T>(
+    rx: &Receiver<T>,
+    last: Instant,
+    period: Duration,
+    lead: Duration,
+) -> Result<T, crossbeam_channel::RecvError> {
+    let due = last + period;
+    match rx.recv_deadline(due.checked_sub(lead).unwrap_or(due)) {
+        Ok(value) => return Ok(value),
+        Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return Err(crossbeam_channel::RecvError),
+        Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+    }
+    let give_up = due + lead;
+    loop {
+        match rx.try_recv() {
+            Ok(value) => return Ok(value),
+            Err(crossbeam_channel::TryRecvError::Disconnected) => return Err(crossbeam_channel::RecvError),
+            Err(crossbeam_channel::TryRecvError::Empty) if Instant::now() < give_up => std::hint::spin_loop(),
+            Err(crossbeam_channel::TryRecvError::Empty) => return rx.recv(),
+        }
+    }
+}
+
 fn spawn_elastic_thread(
     mut elastic: ElasticThread,
     jobs: Receiver<Box<ElasticJob>>,
     results: Sender<Box<ElasticJob>>,
     handoff: Handoff,
+    period: Duration,
 ) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new().name("gtm-elastic".into()).spawn(move || {
-        while let Ok(mut job) = receive_spinning(&jobs, handoff) {
+        let mut last: Option<Instant> = None;
+        loop {
+            let received = match (handoff.lead, last) {
+                (Some(lead), Some(at)) => receive_anticipating(&jobs, at, period, lead),
+                _ => receive_spinning(&jobs, handoff),
+            };
+            let Ok(mut job) = received else { break };
+            last = Some(Instant::now());
             elastic.advance(&mut job);
             if results.send(job).is_err() {
                 break;
@@ -482,7 +528,7 @@ impl MultiRate {
             PropagatorRefresh::spawn(omega_squared, feedback.clone(), sub_step, condition, macro_step)?;
         let (job_tx, job_rx) = bounded::<Box<ElasticJob>>(1);
         let (result_tx, result_rx) = bounded::<Box<ElasticJob>>(1);
-        let thread = spawn_elastic_thread(elastic, job_rx, result_tx, options.handoff)
+        let thread = spawn_elastic_thread(elastic, job_rx, result_tx, options.handoff, Duration::from_secs_f64(macro_step))
             .map_err(|_| MultiRateError::ElasticThread)?;
         let n_e = layout.n_e;
         let rigid = RigidState::of(&layout, x0);

@@ -30,7 +30,7 @@ use schemas::wire::{
 };
 
 use crate::dynamics::{air_data, ControlLimits, Controls, Environment, RigidState, StateLayout};
-use crate::integrate::{Handoff, MultiRate, MultiRateOptions};
+use crate::integrate::{Handoff, MultiRate, MultiRateOptions, StepTimes};
 use crate::modal::vacuum_modes;
 use crate::sim::inputs::controls_at;
 use crate::sim::scenario::Scenario;
@@ -154,6 +154,12 @@ pub struct PlantReport {
     pub log: sim::Log,
     /// ω·h of the stiffest mode at the macro and elastic step.
     pub omega_h: (f64, f64),
+    /// Elastic sub-steps in use.
+    pub elastic_substeps: usize,
+    /// Propagators rebuilt for a new flight condition.
+    pub propagator_refreshes: u64,
+    /// Where the integrator's steps spent their time.
+    pub integrator_times: StepTimes,
 }
 
 /// Settings of one plant run.
@@ -194,6 +200,8 @@ struct Plant<'a> {
     failsafe: bool,
     applied: (Controls, u64),
     ranges: [[f64; 2]; 4],
+    /// Time spent in this step's iceoryx2 sends (state and status).
+    sending: Duration,
     /// The scenario's input delay between the clamped controls and the integrator.
     delay: sim::ControlDelay,
 }
@@ -210,7 +218,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         );
     }
     let node = services::node(run.prefix, "gtm-plant")?;
-    let env = Environment { wind: Some(&p.wind), ..Environment::default() };
+    let env = p.environment();
     let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(crate::model::ModelError::Modal(e)))?;
     let projection = sim::modal_projection(&p.model, &modes);
     let runtime = p.scenario.plant;
@@ -235,6 +243,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         failsafe: false,
         applied: (p.trim.controls, 0),
         ranges,
+        sending: Duration::ZERO,
         delay: p.control_delay(),
     };
     plant.fly(run)
@@ -259,9 +268,13 @@ impl Plant<'_> {
         let options = MultiRateOptions {
             coupling_rate_hz: p.scenario.integrator.coupling_rate_hz,
             elastic_substeps: p.scenario.integrator.elastic_substeps,
+            // Steps are separated by the round trip to the controller in both modes: an elastic
+            // thread polling through it took a core from the controller (in lockstep the rest
+            // of the plant's step took 34 µs instead of 10 at n = 5). In real time the jobs
+            // come at the coupling rate, and the elastic thread wakes ahead of them.
             handoff: match self.mode {
-                Mode::Lockstep => Handoff::THROUGHPUT,
-                Mode::Realtime => Handoff::PACED,
+                Mode::Lockstep => Handoff::PACED,
+                Mode::Realtime => Handoff::REAL_TIME,
             },
         };
         let mut integrator =
@@ -303,6 +316,7 @@ impl Plant<'_> {
                 break;
             }
             let computing = Instant::now();
+            self.sending = Duration::ZERO;
             let u = self.apply(command, t);
             if k % log_every == 0 {
                 push_log_row(&mut rows, &self.sample, &u);
@@ -333,7 +347,9 @@ impl Plant<'_> {
                 eprint!("\rgtm-plant: {:5.1} s of {:.1} s", k as f64 * period, run.duration_s);
             }
             self.stats.integrator_step.record(integrated.as_nanos() as u64);
-            self.stats.step_overhead.record((computing.elapsed() - integrated).as_nanos() as u64);
+            self.stats.publishing.record(self.sending.as_nanos() as u64);
+            let overhead = computing.elapsed().saturating_sub(integrated + self.sending);
+            self.stats.step_overhead.record(overhead.as_nanos() as u64);
         }
         if steps > 0 && k == steps {
             push_log_row(&mut rows, &self.sample, &self.applied.0);
@@ -363,6 +379,9 @@ impl Plant<'_> {
                 rows: rows.chunks(columns.len()).map(<[f64]>::to_vec).collect(),
             },
             omega_h: (omega_macro, omega_elastic),
+            elastic_substeps: integrator.elastic_substeps(),
+            propagator_refreshes: integrator.propagator_refreshes(),
+            integrator_times: integrator.step_times(),
         })
     }
 
@@ -504,6 +523,7 @@ impl Plant<'_> {
         s.header.sent_ns = monotonic_ns();
         let sent = Instant::now();
         self.state_tx.send(s)?;
+        self.sending += sent.elapsed();
         self.published = (k + 1, s.header.sent_ns);
         Ok(sent)
     }
@@ -561,7 +581,9 @@ impl Plant<'_> {
         self.stats.fill(s);
         self.gate.fill(s);
         s.header.sent_ns = monotonic_ns();
+        let sending = Instant::now();
         self.status_tx.send(s)?;
+        self.sending += sending.elapsed();
         Ok(())
     }
 }
@@ -591,6 +613,11 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         .filter(|(name, _)| **name != "spare")
         .map(|(name, n)| (name.to_string(), n.into()))
         .collect();
+    let [balance, other, waiting, propagation, idle] = r.integrator_times.per_step_us();
+    let integrator_times = serde_json::json!({
+        "force_balance": balance, "main_other": other, "main_waiting": waiting,
+        "elastic_propagation": propagation, "elastic_waiting": idle
+    });
     serde_json::json!({
         "mode": match mode { Mode::Lockstep => "lockstep", Mode::Realtime => "realtime" },
         "sim_time_s": r.sim_time_s,
@@ -618,9 +645,13 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "step_compute_us": us(s.step_compute.quantiles()),
         "integrator_step_us": us(s.integrator_step.quantiles()),
         "step_overhead_us": us(s.step_overhead.quantiles()),
+        "publishing_us": us(s.publishing.quantiles()),
         "overhead_ratio": s.overhead_ratio(),
         "latency_samples": s.round_trip.len(),
         "omega_h": {"macro": r.omega_h.0, "elastic": r.omega_h.1},
+        "elastic_substeps": r.elastic_substeps,
+        "propagator_refreshes": r.propagator_refreshes,
+        "integrator_us_per_step": integrator_times,
     })
 }
 
@@ -669,10 +700,11 @@ pub fn print_summary(r: &PlantReport, mode: Mode) {
     );
     eprintln!("  controller→plant {}", q(&s.controller_to_plant));
     eprintln!(
-        "  integrator step {}; the rest of the step {} (ratio {:.3} at p50)",
+        "  integrator step {}; the rest of the step {} (ratio {:.3} at p50); publishing {}",
         q(&s.integrator_step),
         q(&s.step_overhead),
-        s.overhead_ratio()
+        s.overhead_ratio(),
+        q(&s.publishing)
     );
     if mode == Mode::Realtime {
         eprintln!("  step lateness: {}", q(&s.step_lateness));

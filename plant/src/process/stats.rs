@@ -80,10 +80,13 @@ pub struct Stats {
     pub step_compute: Latency,
     /// The integrator's macro step alone.
     pub integrator_step: Latency,
-    /// The rest of a step's work beside the integrator and the wait for the command: the
-    /// command's gate and the controls, the state sample (air data, loads, tip deflections,
-    /// modal amplitudes), publishing it, the log row, the statistics and the status.
+    /// The rest of a step's work beside the integrator, the wait for the command and the
+    /// iceoryx2 sends: the controls, the state sample (air data, loads, tip deflections,
+    /// modal amplitudes), the log row, the statistics and the status.
     pub step_overhead: Latency,
+    /// The step's iceoryx2 sends (the state, and the status when due), with their wake-up
+    /// notifications.
+    pub publishing: Latency,
 }
 
 impl Stats {

@@ -89,6 +89,14 @@ pub struct Fault {
 }
 
 impl Prepared {
+    /// The flight's environment: ISA, gravity, aerodynamics, and the scenario's gust and
+    /// turbulence when it has any (in calm air no strip's wind is evaluated).
+    pub fn environment(&self) -> Environment<'_> {
+        let calm = self.wind.gust.is_none() && self.wind.turbulence.is_none();
+        let wind: Option<&dyn crate::dynamics::WindField> = if calm { None } else { Some(&self.wind) };
+        Environment { wind, ..Environment::default() }
+    }
+
     /// A delay line for the controls reaching the integrator, holding the trim controls
     /// until the scenario's input delay has passed.
     pub fn control_delay(&self) -> ControlDelay {
@@ -311,7 +319,7 @@ impl Summary {
 pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary), SimError> {
     let s = &p.scenario;
     let model = &p.model;
-    let env = Environment { wind: Some(&p.wind), ..Environment::default() };
+    let env = p.environment();
     let x0 = initial_state(p);
     let macro_step = 1.0 / s.integrator.coupling_rate_hz;
     let steps = (s.duration_s / macro_step).round() as u64;
