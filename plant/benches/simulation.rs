@@ -26,12 +26,6 @@ fn doublet(trim: &Controls, t: f64) -> Controls {
     Controls { elevator_rad: trim.elevator_rad + offset, ..*trim }
 }
 
-/// Median and best of three runs (this VM's timing noise is large).
-fn spread(mut runs: Vec<f64>) -> (f64, f64) {
-    runs.sort_by(f64::total_cmp);
-    (runs[runs.len() / 2], runs[runs.len() - 1])
-}
-
 /// One multi-rate flight of the doublet: real-time factor, ω h of the sub-step, where the time
 /// went.
 fn multirate_run(model: &Model, substeps: usize) -> (f64, f64, StepTimes) {
@@ -77,20 +71,27 @@ fn main() {
     let reduced = full.reduced(2).expect("reduced");
     let r = DEFAULT_ELASTIC_SUBSTEPS;
     println!("real-time factor, {SIMULATED_S} s of an elevator doublet from trim (2 cores, 1 kHz, r = {r})");
-    println!("median (best) of three runs");
+    println!("five rounds, each the multi-rate run then RK4 (the same machine state); medians, and the ratio's spread");
     println!(
-        "{:<16} {:>20} {:>10} {:>15} {:>16} {:>8}",
-        "model", "multirate RTF", "omega*h", "RK4 step [ms]", "RK4 RTF", "ratio"
+        "{:<16} {:>14} {:>10} {:>15} {:>10} {:>22}",
+        "model", "multirate RTF", "omega*h", "RK4 step [ms]", "RK4 RTF", "ratio median (range)"
     );
     for (name, model) in [("full n = 5", &full), ("reduced m = 2", &reduced)] {
         let omega_h = multirate_run(model, r).1;
-        let (rtf, best) = spread((0..3).map(|_| multirate_run(model, r).0).collect());
         let h = stable_rk4_step(model);
-        let (reference, reference_best) = spread((0..3).map(|_| rk4_rtf(model, h)).collect());
+        let rounds: Vec<(f64, f64)> = (0..5).map(|_| (multirate_run(model, r).0, rk4_rtf(model, h))).collect();
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let ratios: Vec<f64> = rounds.iter().map(|(m, k)| m / k).collect();
+        let (low, high) = (ratios.iter().cloned().fold(f64::INFINITY, f64::min), ratios.iter().cloned().fold(0.0, f64::max));
         println!(
-            "{name:<16} {rtf:>12.1} ({best:>5.1}) {omega_h:>10.2} {:>15.4} {reference:>8.2} ({reference_best:>5.2}) {:>7.0}x",
+            "{name:<16} {:>14.1} {omega_h:>10.2} {:>15.4} {:>10.2} {:>9.0}x ({low:.0}–{high:.0})",
+            median(rounds.iter().map(|r| r.0).collect()),
             h * 1e3,
-            rtf / reference
+            median(rounds.iter().map(|r| r.1).collect()),
+            median(ratios.clone())
         );
     }
     println!("\nmulti-rate real-time factor against the model order (1 kHz), r = 1 and r = 4 sub-steps in use");

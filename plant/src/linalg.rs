@@ -13,6 +13,20 @@ pub fn matvec_into(y: &mut [f64], a: &DMatrix<f64>, x: &[f64]) {
     matmul(y.as_mat_mut(), Accum::Replace, a, x.as_mat(), 1.0, Par::Seq);
 }
 
+/// Σ aᵢ bᵢ over two slices of one length, with four partial sums, which the compiler keeps in
+/// vector registers (a single running sum is a serial chain of additions it may not reorder).
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    let mut sums = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for l in 0..4 {
+            sums[l] += x[l] * y[l];
+        }
+    }
+    (sums[0] + sums[1]) + (sums[2] + sums[3]) + tail
+}
+
 /// Factors the symmetric positive definite `a` in place (lower triangle becomes L, a = L Lᵀ).
 /// Returns `false` when `a` is not positive definite.
 pub fn cholesky_in_place(a: &mut DMatrix<f64>) -> bool {

@@ -82,7 +82,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, Sender};
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Matrix6, Vector3, Vector6};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+use nalgebra::{DMatrix, DVector, Matrix3xX, Matrix6, Vector3, Vector6};
 
 use super::elastic::{AeroelasticFeedback, ElasticJob, ElasticPropagator, ElasticThread, PropagatorRefresh};
 pub use super::elastic::AeroelasticCondition;
@@ -91,6 +93,7 @@ use crate::dynamics::{
 };
 use crate::frames::euler_rates;
 use crate::modal::{symmetric_definite_eigen, ModalError};
+use crate::linalg::dot;
 use crate::model::{Model, Support};
 use crate::structure::mass::MassTerms;
 
@@ -308,12 +311,14 @@ impl ModalFrame {
 /// Φ_ω the ω rows of Φ, and (I + P Q)⁻¹ = I − P (I₆ + Q P)⁻¹ Q (Woodbury): one 6 × 6 solve and
 /// three N × N products per evaluation, no lag and no iteration, for any size of ΔM.
 struct InertiaCoupling {
+    column: DVector<f64>,
     unit: DVector<f64>,
-    columns: [DVector<f64>; 3],
-    /// Φ_ωᵀ (N × 3).
-    phi_omega_t: DMatrix<f64>,
+    /// C (N × 3).
+    c: DMatrix<f64>,
+    /// P = [Φᵀ C, Φ_ωᵀ] (N × 6).
     p: DMatrix<f64>,
-    q: DMatrix<f64>,
+    /// Qᵀ = [Φ_ωᵀ, Φᵀ R₀] (N × 6): its columns contiguous for the dot products.
+    q_t: DMatrix<f64>,
 }
 
 impl InertiaCoupling {
@@ -322,45 +327,39 @@ impl InertiaCoupling {
         let phi_omega_t = frame.phi.rows(3, 3).transpose();
         let mut p = DMatrix::zeros(n, 6);
         p.columns_mut(3, 3).copy_from(&phi_omega_t);
-        let mut q = DMatrix::zeros(6, n);
-        q.rows_mut(0, 3).copy_from(&frame.phi.rows(3, 3));
-        InertiaCoupling {
-            unit: DVector::zeros(n),
-            columns: std::array::from_fn(|_| DVector::zeros(n)),
-            phi_omega_t,
-            p,
-            q,
-        }
+        let mut q_t = DMatrix::zeros(n, 6);
+        q_t.columns_mut(0, 3).copy_from(&phi_omega_t);
+        InertiaCoupling { column: DVector::zeros(n), unit: DVector::zeros(n), c: DMatrix::zeros(n, 3), p, q_t }
     }
 
     /// `modal` ← (I + Φᵀ ΔM Φ)⁻¹ `modal`, ΔM at the q_e of the scratch's last evaluation.
     fn solve(&mut self, model: &Model, scratch: &Scratch, frame: &ModalFrame, modal: &mut DVector<f64>) {
-        let mass = &model.structure.mass;
-        let mut b = Matrix3::zeros();
+        let (mass, n) = (&model.structure.mass, frame.phi.nrows());
         for j in 0..3 {
             self.unit[3 + j] = 1.0;
-            let c = &mut self.columns[j];
-            c.fill(0.0);
-            scratch.add_mass_change_times(model, 1.0, &self.unit, c);
-            mass.add_change_times(&frame.reference, -1.0, &self.unit, c);
+            self.column.fill(0.0);
+            scratch.add_mass_change_times(model, 1.0, &self.unit, &mut self.column);
+            mass.add_change_times(&frame.reference, -1.0, &self.unit, &mut self.column);
             self.unit[3 + j] = 0.0;
-            b.set_column(j, &c.fixed_rows::<3>(3));
-            self.p.column_mut(j).gemv_tr(1.0, &frame.phi, c, 0.0);
+            self.c.set_column(j, &self.column);
         }
-        // R₀ᵀ Φ = (Φᵀ C − Φ_ωᵀ B)ᵀ.
+        // P[:, 0..3] = Φᵀ C.
+        let phi = MatRef::from_column_major_slice(frame.phi.as_slice(), n, n);
+        let c = MatRef::from_column_major_slice(self.c.as_slice(), n, 3);
+        let p = MatMut::from_column_major_slice_mut(&mut self.p.as_mut_slice()[..3 * n], n, 3);
+        matmul(p, Accum::Replace, phi.transpose(), c, 1.0, Par::Seq);
+        // Φᵀ R₀ = Φᵀ C − Φ_ωᵀ B.
         for j in 0..3 {
-            for col in 0..self.q.ncols() {
-                let correction: f64 = (0..3).map(|i| b[(i, j)] * self.phi_omega_t[(col, i)]).sum();
-                self.q[(3 + j, col)] = self.p[(col, j)] - correction;
+            for i in 0..n {
+                let correction: f64 = (0..3).map(|l| self.c[(3 + l, j)] * self.q_t[(i, l)]).sum();
+                self.q_t[(i, 3 + j)] = self.p[(i, j)] - correction;
             }
         }
-        // I₆ + Q P, by dot products (a dynamic gemm would allocate its packing buffers).
+        let (p, q_t) = (self.p.as_slice(), self.q_t.as_slice());
         let k = Matrix6::from_fn(|i, j| {
-            let qp: f64 = self.q.row(i).iter().zip(self.p.column(j).iter()).map(|(a, b)| a * b).sum();
-            qp + if i == j { 1.0 } else { 0.0 }
+            dot(&q_t[i * n..(i + 1) * n], &p[j * n..(j + 1) * n]) + if i == j { 1.0 } else { 0.0 }
         });
-        let mut z = Vector6::zeros();
-        z.gemv(1.0, &self.q, modal, 0.0);
+        let z = Vector6::from_fn(|i, _| dot(&q_t[i * n..(i + 1) * n], modal.as_slice()));
         if let Some(solved) = k.lu().solve(&z) {
             modal.gemv(-1.0, &self.p, &solved, 1.0);
         }
@@ -400,6 +399,9 @@ fn receive_spinning<T>(rx: &Receiver<T>, handoff: Handoff) -> Result<T, crossbea
     rx.recv()
 }
 
+/// How long each thread of the integrator blocks on an empty channel when it starts.
+const WARM_UP_WAIT: Duration = Duration::from_micros(200);
+
 /// Waits for a job due one `period` after `last` ([`Handoff::lead`]): blocks until `lead`
 /// before it is due, then polls until twice `lead` after that, then blocks.
 fn receive_anticipating<T>(
@@ -429,10 +431,17 @@ fn spawn_elastic_thread(
     mut elastic: ElasticThread,
     jobs: Receiver<Box<ElasticJob>>,
     results: Sender<Box<ElasticJob>>,
+    ready: Sender<()>,
     handoff: Handoff,
     period: Duration,
 ) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new().name("gtm-elastic".into()).spawn(move || {
+        // A thread's first blocking wait on a channel allocates its waiting context: wait once
+        // here, before any job can come (the main thread waits for `ready`), not in a step.
+        let _ = jobs.recv_timeout(WARM_UP_WAIT);
+        if ready.send(()).is_err() {
+            return;
+        }
         let mut last: Option<Instant> = None;
         loop {
             let received = match (handoff.lead, last) {
@@ -528,8 +537,19 @@ impl MultiRate {
             PropagatorRefresh::spawn(omega_squared, feedback.clone(), sub_step, condition, macro_step)?;
         let (job_tx, job_rx) = bounded::<Box<ElasticJob>>(1);
         let (result_tx, result_rx) = bounded::<Box<ElasticJob>>(1);
-        let thread = spawn_elastic_thread(elastic, job_rx, result_tx, options.handoff, Duration::from_secs_f64(macro_step))
-            .map_err(|_| MultiRateError::ElasticThread)?;
+        let (ready_tx, ready_rx) = bounded::<()>(1);
+        let thread = spawn_elastic_thread(
+            elastic,
+            job_rx,
+            result_tx,
+            ready_tx,
+            options.handoff,
+            Duration::from_secs_f64(macro_step),
+        )
+        .map_err(|_| MultiRateError::ElasticThread)?;
+        // The same once-only allocation on this side (no job is in flight yet).
+        ready_rx.recv().map_err(|_| MultiRateError::ElasticThread)?;
+        let _ = result_rx.recv_timeout(WARM_UP_WAIT);
         let n_e = layout.n_e;
         let rigid = RigidState::of(&layout, x0);
         let s = &frame.phi_t_m * x0.rows(layout.velocity(), layout.n_dof());
@@ -641,9 +661,8 @@ impl MultiRate {
             .ok_or(MultiRateError::ElasticThread)?
             .send(job)
             .map_err(|_| MultiRateError::ElasticThread)?;
-        // A blocking receive: a thread's first blocking wait on a channel allocates its
-        // waiting context once; here, not in a step.
-        let mut job = self.results.recv().map_err(|_| MultiRateError::ElasticThread)?;
+        let mut job = receive_spinning(&self.results, Handoff::THROUGHPUT)
+            .map_err(|_| MultiRateError::ElasticThread)?;
         job.prime = false;
         job.eta.copy_from(&eta_now);
         job.eta_dot.copy_from(&eta_dot_now);

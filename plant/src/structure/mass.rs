@@ -9,9 +9,9 @@
 //! c₀ = Σ m p₀, S₁ = Σ m P, S₀ = Σ m p₀ p₀ᵀ, L_ab = Σ m p₀_a P_b (a row of N_e numbers),
 //! H_ab = P_aᵀ diag(m) P_b (N_e × N_e), W_a = H_bc − H_cb for (a, b, c) cyclic.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, RowDVector, Vector3};
+use nalgebra::{DMatrix, DVector, DVectorView, Matrix3, Matrix3xX, RowDVector, Vector3};
 
-use super::sparse::SparseRows;
+use super::sparse::InterleavedParts;
 use crate::frames::skew;
 
 /// Mass points: beam quadrature points and lumped masses, with their Jacobians stacked by row.
@@ -142,10 +142,9 @@ pub struct MassMatrix {
     inertia_sum: Matrix3<f64>,
     /// L_ab + L_ba for the pairs a ≤ b of [`PAIRS`], L_ab = Σ m p₀_a P_b.
     l_sym: [RowDVector<f64>; 6],
-    /// G_ab = H_ab + H_ba for the pairs a ≤ b, H_ab = Σ m P_aᵀ P_b (symmetric N_e × N_e).
-    g_sym: [SparseRows; 6],
-    /// W_a = H_bc − H_cb, (a, b, c) cyclic (antisymmetric N_e × N_e).
-    w: [SparseRows; 3],
+    /// G_ab = H_ab + H_ba for the pairs a ≤ b, H_ab = Σ m P_aᵀ P_b (symmetric N_e × N_e), and
+    /// W_a = H_bc − H_cb, (a, b, c) cyclic (antisymmetric N_e × N_e), stored together.
+    parts: InterleavedParts,
     /// The ω–q̇ block at q_e = 0 (3 × N_e).
     omega_e0: Matrix3xX<f64>,
 }
@@ -175,14 +174,14 @@ impl MassMatrix {
             std::array::from_fn(|a| std::array::from_fn(|b| mp0[a].transpose() * &points.p_rows[b]));
         let h: [[DMatrix<f64>; 3]; 3] =
             std::array::from_fn(|a| std::array::from_fn(|b| points.p_rows[a].transpose() * &mp[b]));
-        let w = std::array::from_fn(|a| {
+        let w: [DMatrix<f64>; 3] = std::array::from_fn(|a| {
             let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-            SparseRows::from_dense(&(&h[b][c] - &h[c][b]))
+            &h[b][c] - &h[c][b]
         });
         let l_sym = PAIRS.map(|(a, b)| &l[a][b] + &l[b][a]);
         let g_dense = PAIRS.map(|(a, b)| &h[a][b] + &h[b][a]);
         let ee_translation = (&g_dense[0] + &g_dense[1] + &g_dense[2]) * 0.5;
-        let g_sym = g_dense.map(|g| SparseRows::from_dense(&g));
+        let interleaved = InterleavedParts::new(&g_dense, &w);
         let mut parts = MassMatrix {
             m0: DMatrix::zeros(6 + n_e, 6 + n_e),
             total_mass,
@@ -191,8 +190,7 @@ impl MassMatrix {
             second_moment0,
             inertia_sum,
             l_sym,
-            g_sym,
-            w,
+            parts: interleaved,
             omega_e0: Matrix3xX::zeros(n_e),
         };
         parts.omega_e0 = omega_e_constant(points, &l);
@@ -257,23 +255,14 @@ impl MassMatrix {
     /// sparse products G_ab q_e, W_a q_e and W_a q̇_e (each formed once, then read by M(q_e), Ṁ V
     /// and ∂T/∂q_e alike), the first and second moments of mass and their rates.
     pub fn terms_into(&self, q: &DVector<f64>, q_dot: &DVector<f64>, terms: &mut MassTerms) {
-        for (k, g) in self.g_sym.iter().enumerate() {
-            terms.g_q[k].fill(0.0);
-            g.gemv_add(1.0, q.as_slice(), terms.g_q[k].as_mut_slice());
-        }
-        for a in 0..3 {
-            terms.w_q[a].fill(0.0);
-            self.w[a].gemv_add(1.0, q.as_slice(), terms.w_q[a].as_mut_slice());
-            terms.w_q_dot[a].fill(0.0);
-            self.w[a].gemv_add(1.0, q_dot.as_slice(), terms.w_q_dot[a].as_mut_slice());
-        }
+        self.parts.products(q.as_slice(), q_dot.as_slice(), terms.products.as_mut_slice());
         terms.first_moment = self.first_moment(q);
         terms.first_moment_rate = &self.s1 * q_dot;
         // Σ m p pᵀ = S₀ + L q + (L q)ᵀ + [½ qᵀ G_ab q]; its rate with q̇ᵀ G_ab q (G symmetric).
         terms.second_moment = self.second_moment0;
         for (k, &(a, b)) in PAIRS.iter().enumerate() {
-            let value = row_dot(&self.l_sym[k], q) + 0.5 * q.dot(&terms.g_q[k]);
-            let rate = row_dot(&self.l_sym[k], q_dot) + q_dot.dot(&terms.g_q[k]);
+            let value = row_dot(&self.l_sym[k], q) + 0.5 * q.dot(&terms.g_q(k));
+            let rate = row_dot(&self.l_sym[k], q_dot) + q_dot.dot(&terms.g_q(k));
             terms.second_moment[(a, b)] += value;
             terms.second_moment_rate[(a, b)] = rate;
             if a != b {
@@ -293,7 +282,7 @@ impl MassMatrix {
 
     /// out += α (M(q_e) − M₀) a, from the evaluation's `terms` (O(N)).
     pub fn add_change_times(&self, terms: &MassTerms, alpha: f64, a: &DVector<f64>, out: &mut DVector<f64>) {
-        let n_e = terms.w_q[0].len();
+        let n_e = terms.n_e;
         let dc = terms.first_moment - self.first_moment0;
         let ds = terms.second_moment - self.second_moment0;
         let a_v: Vector3<f64> = a.fixed_rows::<3>(0).into_owned();
@@ -302,7 +291,7 @@ impl MassMatrix {
         let top = -dc.cross(&a_w);
         let mut middle = dc.cross(&a_v) + (Matrix3::identity() * ds.trace() - ds) * a_w;
         for k in 0..3 {
-            middle[k] -= terms.w_q[k].dot(&a_e);
+            middle[k] -= terms.w_q(k).dot(&a_e);
         }
         let mut rows = out.fixed_rows_mut::<3>(0);
         rows.axpy(alpha, &top, 1.0);
@@ -310,7 +299,7 @@ impl MassMatrix {
         rows.axpy(alpha, &middle, 1.0);
         let mut elastic = out.rows_mut(6, n_e);
         for k in 0..3 {
-            elastic.axpy(-alpha * a_w[k], &terms.w_q[k], 1.0);
+            elastic.axpy(-alpha * a_w[k], &terms.w_q(k), 1.0);
         }
     }
 
@@ -321,12 +310,12 @@ impl MassMatrix {
         self.write_rotation_blocks(out, terms.first_moment, terms.second_moment);
         let n = out.nrows();
         for a in 0..3 {
-            for (k, w) in terms.w_q[a].iter().enumerate() {
+            for (k, w) in terms.w_q(a).iter().enumerate() {
                 out[(6 + k, 3 + a)] -= w;
                 out[(3 + a, 6 + k)] = out[(6 + k, 3 + a)];
             }
         }
-        debug_assert_eq!(n, 6 + terms.w_q[0].len());
+        debug_assert_eq!(n, 6 + terms.n_e);
     }
 
     /// Ṁ V for V = [v, ω, q̇_e] into `out` (N), from the evaluation's `terms`: only the ω rows
@@ -344,11 +333,11 @@ impl MassMatrix {
         let middle = c_dot.cross(v) + (Matrix3::identity() * s_dot.trace() - s_dot) * omega;
         out.fixed_rows_mut::<3>(0).copy_from(&top);
         out.fixed_rows_mut::<3>(3).copy_from(&middle);
-        let n_e = terms.w_q_dot[0].len();
+        let n_e = terms.n_e;
         let mut elastic = out.rows_mut(6, n_e);
         elastic.fill(0.0);
         for a in 0..3 {
-            elastic.axpy(-omega[a], &terms.w_q_dot[a], 1.0);
+            elastic.axpy(-omega[a], &terms.w_q_dot(a), 1.0);
         }
     }
 
@@ -381,12 +370,12 @@ impl MassMatrix {
         // Ω is symmetric: Σ_ab Ω_ab X_ab = Σ_{a≤b} Ω_ab (X_ab + X_ba) / (2 if a = b).
         for (k, &(a, b)) in PAIRS.iter().enumerate() {
             let weight = big_omega[(a, b)] * if a == b { 0.5 } else { 1.0 };
-            for ((o, l), g) in out.iter_mut().zip(self.l_sym[k].iter()).zip(terms.g_q[k].iter()) {
+            for ((o, l), g) in out.iter_mut().zip(self.l_sym[k].iter()).zip(terms.g_q(k).iter()) {
                 *o += weight * (l + g);
             }
         }
         for a in 0..3 {
-            out.axpy(omega[a], &terms.w_q_dot[a], 1.0);
+            out.axpy(omega[a], &terms.w_q_dot(a), 1.0);
         }
     }
 
@@ -412,12 +401,9 @@ impl MassMatrix {
 /// ([`MassMatrix::terms_into`]): sized once, no allocation per evaluation.
 #[derive(Clone, Debug)]
 pub struct MassTerms {
-    /// G_ab q_e for the pairs a ≤ b.
-    g_q: [DVector<f64>; 6],
-    /// W_a q_e.
-    w_q: [DVector<f64>; 3],
-    /// W_a q̇_e.
-    w_q_dot: [DVector<f64>; 3],
+    /// G_ab q_e for the pairs a ≤ b (6), W_a q_e (3), W_a q̇_e (3), N_e numbers each.
+    products: DVector<f64>,
+    n_e: usize,
     /// c = Σ m p and ċ.
     first_moment: Vector3<f64>,
     first_moment_rate: Vector3<f64>,
@@ -430,9 +416,8 @@ impl MassTerms {
     /// Buffers for N_e elastic coordinates.
     pub fn new(n_e: usize) -> Self {
         MassTerms {
-            g_q: std::array::from_fn(|_| DVector::zeros(n_e)),
-            w_q: std::array::from_fn(|_| DVector::zeros(n_e)),
-            w_q_dot: std::array::from_fn(|_| DVector::zeros(n_e)),
+            products: DVector::zeros(12 * n_e),
+            n_e,
             first_moment: Vector3::zeros(),
             first_moment_rate: Vector3::zeros(),
             second_moment: Matrix3::zeros(),
@@ -443,6 +428,21 @@ impl MassTerms {
     /// Σ m p at the evaluation's q_e.
     pub fn first_moment(&self) -> Vector3<f64> {
         self.first_moment
+    }
+
+    /// G_ab q_e for pair k of [`PAIRS`].
+    fn g_q(&self, k: usize) -> DVectorView<'_, f64> {
+        self.products.rows(k * self.n_e, self.n_e)
+    }
+
+    /// W_a q_e.
+    fn w_q(&self, a: usize) -> DVectorView<'_, f64> {
+        self.products.rows((6 + a) * self.n_e, self.n_e)
+    }
+
+    /// W_a q̇_e.
+    fn w_q_dot(&self, a: usize) -> DVectorView<'_, f64> {
+        self.products.rows((9 + a) * self.n_e, self.n_e)
     }
 }
 
@@ -464,7 +464,7 @@ fn omega_e_constant(points: &PointSet, l: &[[RowDVector<f64>; 3]; 3]) -> Matrix3
 
 /// A row times a column of the same length, without forming a transpose.
 fn row_dot(row: &RowDVector<f64>, column: &DVector<f64>) -> f64 {
-    row.iter().zip(column.iter()).map(|(a, b)| a * b).sum()
+    crate::linalg::dot(row.as_slice(), column.as_slice())
 }
 
 /// The index pairs (a, b), a ≤ b, of the symmetric sums: diagonal first.
