@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use system_tests::{exclusive, json, machine_miss_ratio, number, prefix, scenario, scratch_dir, Proc};
+use system_tests::{bare_loop, exclusive, json, number, prefix, scenario, scratch_dir, Proc};
 
 /// A scenario of `duration` s at 1 kHz with a 0.5° elevator doublet injected at the surface
 /// (so the loop has something to reject).
@@ -98,37 +98,100 @@ fn lockstep_ten_thousand_steps_lose_and_duplicate_nothing_and_round_trip_under_a
     assert!(times.windows(2).all(|w| ((w[1] - w[0]) - 0.01).abs() < 1e-9));
 }
 
-/// Real time at 1 kHz for 10 s. The bound on the deadline-miss ratio is 1 %, or, when the
-/// host itself is noisier, four times what a bare sleep loop misses on it during the same
-/// flight (a thread of this test, beside the plant), plus 1 %: after a stall of the host the
-/// plant catches up step by step (each late) where the bare loop catches up at once, and the
-/// controller, a second process, stalls as well. A loop measured before the flight instead
-/// missed 1.4 % in a quiet moment while the host stalled the flight 12 % of its periods.
-/// Both figures are printed.
+/// Real time at 1 kHz for 10 s, against a bare sleep loop run beside it by this test (the
+/// host's own floor). Bounds, all host-relative:
+/// - the deadline-miss ratio under 1 %, or, when the host itself is noisier, four times what the
+///   bare loop misses plus 1 % (after a stall of the host the plant and the controller, two
+///   processes, both catch up);
+/// - every state answered within its command window, but for a share as small: the answers
+///   that missed it are counted;
+/// - the publish lateness p99 at most twice the bare loop's wake lateness p99 plus 100 µs (the
+///   plant wakes ahead of each deadline and polls to it, so on a quiet host it is far below;
+///   when the host stalls its vCPUs, a thread pinned to one waits the stall out where the
+///   unpinned bare loop may move: with the loop at 6 % of its periods missed, p99 1.74 ms,
+///   the plant's lateness p99 was 2.13 ms);
+/// - the controller's own measure of the states' age (its receipt after their deadline) is the
+///   plant's publish lateness plus the hop: its median is at least the lateness's, and it
+///   equals the age the plant reads from the commands' receipt times.
 #[test]
-fn real_time_at_one_kilohertz_misses_under_one_percent_of_deadlines() {
+fn real_time_at_one_kilohertz_keeps_every_state_on_its_deadline() {
     let _one_at_a_time = exclusive();
     let beside = std::thread::spawn(|| {
         // The flight starts after the controller's design (well under a second); the loop
         // covers its 10 s.
         std::thread::sleep(Duration::from_millis(500));
-        machine_miss_ratio(10_000)
+        bare_loop(10_000)
     });
     let f = fly_holding_the_lock("realtime", &doublet_scenario(10.0), "realtime");
     let machine = beside.join().expect("the sleep loop");
-    assert_eq!(number(&f.plant, &["steps"]), 10_000.0);
+    let steps = number(&f.plant, &["steps"]);
+    assert_eq!(steps, 10_000.0);
     let ratio = number(&f.plant, &["deadline_miss_ratio"]);
-    let p99 = number(&f.plant, &["round_trip_us", "p99"]);
-    let bound = 0.01f64.max(4.0 * machine + 0.01);
+    let late = number(&f.plant, &["late_commands"]) / steps;
+    let floor = machine.miss_ratio();
+    let bound = 0.01f64.max(4.0 * floor + 0.01);
+    let q = |v: &serde_json::Value, path: &[&str]| number(v, path);
+    let (lateness, age_plant, age_controller, hop) = (
+        [q(&f.plant, &["publish_lateness_us", "p50"]), q(&f.plant, &["publish_lateness_us", "p99"])],
+        q(&f.plant, &["state_age_us", "p50"]),
+        q(&f.controller, &["state_age_us", "p50"]),
+        q(&f.plant, &["plant_to_controller_us", "p50"]),
+    );
     println!(
-        "deadline-miss ratio {ratio:.4} (bound {bound:.4}; a bare 1 kHz sleep loop beside it missed {machine:.4}), \
-         round trip p99 {p99} µs, RTF {}",
-        number(&f.plant, &["real_time_factor"])
+        "deadline-miss ratio {ratio:.4}, answers outside the window {late:.4} (bound {bound:.4}; the bare loop beside it missed {floor:.4}, wake lateness p99 {} µs); \
+         publish lateness p50 {} µs p99 {} µs; state age at the controller p50 {age_controller} µs (the plant's reading {age_plant} µs; hop {hop} µs); \
+         round trip p50 {} µs p99 {} µs",
+        machine.lateness_us[1],
+        lateness[0],
+        lateness[1],
+        q(&f.plant, &["round_trip_us", "p50"]),
+        q(&f.plant, &["round_trip_us", "p99"]),
     );
     assert!(ratio < bound, "deadline-miss ratio {ratio} against a bound of {bound}");
+    assert!(late < bound, "{late} of the answers missed the command window (bound {bound})");
+    assert!(
+        lateness[1] <= 2.0 * machine.lateness_us[1] + 100.0,
+        "publish lateness p99 {} µs against the bare loop's wake lateness p99 {} µs",
+        lateness[1],
+        machine.lateness_us[1]
+    );
+    assert!(age_controller >= lateness[0], "state age {age_controller} µs below the publish lateness {} µs", lateness[0]);
+    assert!(
+        (age_controller - age_plant).abs() <= 0.1 * age_controller.max(age_plant) + 2.0,
+        "the controller measured a state age of {age_controller} µs, the plant {age_plant} µs"
+    );
+    let p99 = q(&f.plant, &["round_trip_us", "p99"]);
     assert!(p99 < 2000.0, "round trip p99 {p99} µs");
-    let rtf = number(&f.plant, &["real_time_factor"]);
+    let rtf = q(&f.plant, &["real_time_factor"]);
     assert!((rtf - 1.0).abs() < 0.05, "real time ran at {rtf}x");
+}
+
+/// A controller that answers after the command window (0.7 ms after each state, the window
+/// being 0.5 ms): every answer is counted late, yet the plant integrates on time with the
+/// freshest valid command (the previous one, zero-order hold), publishes every state on its
+/// deadline and never enters FAILSAFE.
+#[test]
+fn answers_after_the_window_are_counted_late_and_the_plant_keeps_its_schedule() {
+    let _one_at_a_time = exclusive();
+    let text = doublet_scenario(3.0) + "[controller]\nanswer_delay_s = 0.0007\n";
+    let f = fly_holding_the_lock("late_answers", &text, "realtime");
+    let steps = number(&f.plant, &["steps"]);
+    assert_eq!(steps, 3000.0);
+    let late = number(&f.plant, &["late_commands"]);
+    let lateness = number(&f.plant, &["publish_lateness_us", "p50"]);
+    println!(
+        "{late} of {steps} answers late; publish lateness p50 {lateness} µs, p99 {} µs; round trip p50 {} µs; failsafe episodes {}",
+        number(&f.plant, &["publish_lateness_us", "p99"]),
+        number(&f.plant, &["round_trip_us", "p50"]),
+        number(&f.plant, &["failsafe_episodes"])
+    );
+    assert!(late >= 0.95 * steps, "only {late} of {steps} answers counted late");
+    assert_eq!(number(&f.plant, &["failsafe_episodes"]), 0.0, "the held command is within the failsafe timeout");
+    assert_eq!(number(&f.plant, &["commands_applied"]), steps, "every step applied the freshest command");
+    assert!(number(&f.plant, &["round_trip_us", "p50"]) >= 700.0, "the delay was not applied");
+    // On its deadline: the late answers do not delay the states.
+    assert!(lateness < 100.0, "publish lateness p50 {lateness} µs");
+    assert!(number(&f.plant, &["overruns"]) < 0.05 * steps);
 }
 
 #[test]
@@ -170,7 +233,7 @@ fn a_schema_version_mismatch_between_processes_is_a_clear_error_at_connect() {
     );
     let (status, stderr) = plant.finish(Duration::from_secs(60));
     assert_eq!(status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("incompatible schema") && stderr.contains("gtm.Command.v1"), "{stderr}");
+    assert!(stderr.contains("incompatible schema") && stderr.contains("gtm.Command.v2"), "{stderr}");
     assert!(stderr.contains(schemas::services::COMMAND), "{stderr}");
 }
 
@@ -195,7 +258,8 @@ fn gtm_fly_flies_a_scenario_with_setpoints_and_writes_its_summary_and_plots() {
     assert_eq!(number(&summary, &["plant", "missing_commands"]), 0.0);
     assert_eq!(number(&summary, &["controller", "profiles"]), 1.0, "the reference profile did not arrive");
     // The MAVLink bridge ran beside the flight and sent its telemetry: ATTITUDE at 50 Hz of
-    // simulated time (it samples the stream, so in lockstep it sees only part of the states).
+    // simulated time (reading every 2 ms, it sees every state of a lockstep flight up to 16x
+    // real time: 32 queued).
     assert!(
         number(&summary, &["bridge", "sent", "ATTITUDE"]) >= 0.9 * 50.0 * 3.0,
         "the bridge sent too little: {}",

@@ -1,18 +1,24 @@
 //! Round-trip latency of the co-simulation's hop, state → command → back, between two real
-//! processes on one machine, for three transports carrying the same bytes:
+//! processes on one machine, paced at 1 kHz with each side idle between samples as in a
+//! real-time flight, for three transports carrying the same bytes:
 //!
-//! 1. **iceoryx2, event wake-up**: both sides block on the paired event listener
-//!    ([`schemas::services::Receiver::wait`]); nobody spins.
-//! 2. **iceoryx2, busy polling**: the echo spins on `try_receive`; the measuring side spins only
-//!    while it waits for the answer.
-//! 3. **UDP loopback** (`127.0.0.1`, blocking `recv`): the raw bytes of the same `#[repr(C)]`
-//!    structs, as the baseline.
+//! 1. **iceoryx2, deadline-aware** (what `gtm-plant` and `gtm-controller` do in real time,
+//!    docs/runtime.md §3): the sender wakes 200 µs before each deadline on an absolute timer
+//!    and polls to it, sends, then polls for the answer for up to 300 µs before waiting on the
+//!    event; the echo waits on the event until 200 µs before the next state is due (the last
+//!    one's deadline plus the period, carried by the state) and polls from then on. The two
+//!    sides run on a core each, as the flight's plant and controller do
+//!    ([`schemas::timing::Placement`]).
+//! 2. **iceoryx2, events only**: both sides sleep (the sender to each deadline) and block on
+//!    the paired event listener ([`schemas::services::Receiver::wait`]); nobody polls.
+//! 3. **UDP loopback** (`127.0.0.1`, blocking `recv`, the sender sleeping to each deadline):
+//!    the raw bytes of the same `#[repr(C)]` structs, as the baseline.
 //!
 //! One way goes a [`PlantState`] (2784 B), the way back a [`Command`] (80 B), exactly what the
 //! plant and a controller exchange every step. The bench binary re-executes itself as the echo
 //! peer (environment variable `LATENCY_BENCH_ECHO=<transport>:<prefix>`), waits for the peer's
-//! `READY` line, then sends one state per millisecond on absolute deadlines (`next += 1 ms`,
-//! sleeping in between; the pacing never spins). A round trip is timed from just before the send
+//! `READY` line, then sends one state per millisecond on absolute deadlines (CLOCK_MONOTONIC,
+//! `next += 1 ms`). A round trip is timed from just before the send
 //! to the receipt of the command answering that state's sequence number (CLOCK_MONOTONIC, ns).
 //! The first 200 round trips are discarded as warm-up; the next N are recorded in an HDR
 //! histogram. A round trip without an answer within 2 s counts as lost (five in a row, or the
@@ -21,8 +27,9 @@
 //! domain prefix (removed afterwards), and every peer is stopped and reaped.
 //!
 //! The table gives p50, p99 and p99.9 in µs and, per quantile, UDP's value divided by the
-//! transport's (> 1: faster than UDP). The maximum is printed for information only: on a shared
-//! 2-core machine it measures the scheduler, not the transport.
+//! transport's (> 1: faster than UDP), and the CPU time both processes spent per round trip
+//! (polling included: the price of the deadline-aware waiting). The maximum is printed for
+//! information only: on a shared 2-core machine it measures the scheduler, not the transport.
 //!
 //! Run: `cargo bench -p system-tests --bench latency`; `LATENCY_BENCH_SAMPLES=<N>` sets the
 //! number of recorded round trips per transport (default 5000, ≈ 5 s each).
@@ -51,6 +58,12 @@ const DEFAULT_SAMPLES: usize = 5000;
 const WARMUP: usize = 200;
 /// Pacing period (1 kHz).
 const PERIOD: Duration = Duration::from_millis(1);
+/// Deadline-aware waiting: both sides wake this long before a sample is due and poll (the
+/// defaults of the plant's `publish_lead_s` and the controller's `state_lead_s`).
+const LEAD: Duration = Duration::from_micros(200);
+/// Deadline-aware waiting: the poll after a sample was due (the plant's `command_poll_s`, the
+/// controller's `state_poll_s`), then the event.
+const POLL_WINDOW: Duration = Duration::from_micros(300);
 /// An answer later than this is a lost sample.
 const ROUND_TRIP_TIMEOUT: Duration = Duration::from_secs(2);
 /// Lost samples in a row after which a transport is given up.
@@ -70,26 +83,26 @@ type BenchResult<T> = Result<T, String>;
 
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Transport {
+    IceDeadline,
     IceEvent,
-    IcePoll,
     Udp,
 }
 
 impl Transport {
-    const ALL: [Transport; 3] = [Transport::IceEvent, Transport::IcePoll, Transport::Udp];
+    const ALL: [Transport; 3] = [Transport::IceDeadline, Transport::IceEvent, Transport::Udp];
 
     fn name(self) -> &'static str {
         match self {
-            Transport::IceEvent => "iceoryx2 event wake-up",
-            Transport::IcePoll => "iceoryx2 busy polling",
+            Transport::IceDeadline => "iceoryx2 deadline-aware",
+            Transport::IceEvent => "iceoryx2 events only",
             Transport::Udp => "UDP loopback",
         }
     }
 
     fn key(self) -> &'static str {
         match self {
+            Transport::IceDeadline => "ice-deadline",
             Transport::IceEvent => "ice-event",
-            Transport::IcePoll => "ice-poll",
             Transport::Udp => "udp",
         }
     }
@@ -100,6 +113,11 @@ impl Transport {
 }
 
 fn main() {
+    // Every side of every transport is timed as the real-time processes are (1 µs timer slack,
+    // a short scheduler slice), so that the transports differ only in how they wait.
+    if let Err(e) = schemas::timing::prefer_low_latency() {
+        eprintln!("latency bench: {e}");
+    }
     let code = match std::env::var(ECHO_ENV) {
         Ok(role) => echo_main(&role),
         Err(_) => bench_main(),
@@ -140,8 +158,8 @@ fn from_bytes<T: Plain>(bytes: &[u8]) -> Option<T> {
 fn echo_main(role: &str) -> i32 {
     let (key, prefix) = role.split_once(':').unwrap_or((role, ""));
     let result = match Transport::from_key(key) {
+        Some(Transport::IceDeadline) => echo_ice(prefix, true),
         Some(Transport::IceEvent) => echo_ice(prefix, false),
-        Some(Transport::IcePoll) => echo_ice(prefix, true),
         Some(Transport::Udp) => echo_udp(),
         None => Err(format!("unknown transport '{key}' in {ECHO_ENV}")),
     };
@@ -205,15 +223,25 @@ fn answer(state: &PlantState, sequence: u64) -> Command {
     }
 }
 
-fn echo_ice(prefix: &str, spin: bool) -> BenchResult<()> {
+/// The controller's side over iceoryx2. With `anticipate`, as `gtm-controller` waits in real
+/// time: on the state event until [`LEAD`] before the next state is due (the last one's
+/// deadline plus the period, both carried by the state), then spinning on the queue
+/// until it comes or [`POLL_WINDOW`] past the due time, then on the event. Without, on the
+/// event only.
+fn echo_ice(prefix: &str, anticipate: bool) -> BenchResult<()> {
+    if anticipate {
+        schemas::timing::pin_to_cores(&[schemas::timing::Placement::on_this_machine().controller])?;
+    }
     let err = |e: services::IpcError| e.to_string();
     let node = services::node(prefix, "latency-echo").map_err(err)?;
-    let rx = services::plant_state_receiver(&node, !spin).map_err(err)?;
+    let rx = services::plant_state_receiver(&node, true).map_err(err)?;
     let tx = services::command_sender(&node).map_err(err)?;
     announce_ready("")?;
     let mut live = Liveness::new();
     let mut answered = 0u64;
-    let mut idle_spins = 0u32;
+    let mut window: Option<(u64, u64)> = None;
+    let mut poller = schemas::timing::Poller::spinning();
+    let mut polling = false;
     loop {
         if let Some(state) = rx.try_receive().map_err(err)? {
             if is_stop(&state) {
@@ -221,17 +249,33 @@ fn echo_ice(prefix: &str, spin: bool) -> BenchResult<()> {
             }
             answered += 1;
             tx.send(&answer(&state, answered)).map_err(err)?;
+            // Off the critical path: the notifications of the states taken while polling.
+            rx.acknowledge().map_err(err)?;
             live.seen();
+            let due = state.deadline_ns + state.period_ns;
+            window = (anticipate && state.period_ns > 0).then(|| (due - LEAD.as_nanos() as u64, due + POLL_WINDOW.as_nanos() as u64));
+            polling = false;
             continue;
         }
-        if spin {
-            std::hint::spin_loop();
-            idle_spins = idle_spins.wrapping_add(1);
-            if !idle_spins.is_multiple_of(4096) {
+        let now = monotonic_ns();
+        match window {
+            Some((wake, end)) if (wake..end).contains(&now) && poller.may_poll() => {
+                if !polling {
+                    poller.start();
+                    polling = true;
+                }
+                poller.pause();
                 continue;
             }
-        } else if rx.wait(Duration::from_millis(100)).map_err(err)? {
-            continue;
+            Some((wake, _)) if now < wake => {
+                rx.wait(Duration::from_nanos(wake - now)).map_err(err)?;
+                continue;
+            }
+            _ => {
+                if rx.wait(Duration::from_millis(100)).map_err(err)? {
+                    continue;
+                }
+            }
         }
         if services::termination_requested() {
             return Err("interrupted".into());
@@ -356,17 +400,19 @@ trait Link {
 struct IceLink {
     tx: Sender<PlantState>,
     rx: Receiver<Command>,
-    spin: bool,
+    /// Poll for the answer this long before waiting on the event (the plant's command poll).
+    poll: Duration,
+    poller: schemas::timing::Poller,
     _node: Node<Ipc>,
 }
 
 impl IceLink {
-    fn open(prefix: &str, spin: bool) -> BenchResult<Self> {
+    fn open(prefix: &str, poll: Duration) -> BenchResult<Self> {
         let err = |e: services::IpcError| e.to_string();
         let node = services::node(prefix, "latency-bench").map_err(err)?;
         let tx = services::plant_state_sender(&node).map_err(err)?;
-        let rx = services::command_receiver(&node, !spin).map_err(err)?;
-        Ok(Self { tx, rx, spin, _node: node })
+        let rx = services::command_receiver(&node, true).map_err(err)?;
+        Ok(Self { tx, rx, poll, poller: schemas::timing::Poller::spinning(), _node: node })
     }
 }
 
@@ -376,7 +422,9 @@ impl Link for IceLink {
     }
 
     fn await_answer(&mut self, sequence: u64, timeout: Duration) -> BenchResult<Option<Command>> {
-        let deadline = Instant::now() + timeout;
+        let start = Instant::now();
+        let (deadline, poll_end) = (start + timeout, start + self.poll);
+        self.poller.start();
         loop {
             while let Some(command) = self.rx.try_receive().map_err(|e| e.to_string())? {
                 if command.answers_state == sequence {
@@ -387,9 +435,16 @@ impl Link for IceLink {
             if now >= deadline {
                 return Ok(None);
             }
-            if self.spin {
-                std::hint::spin_loop();
+            if now < poll_end && self.poller.may_poll() {
+                self.poller.pause();
             } else {
+                // Before blocking: the notifications of what was taken while polling.
+                self.rx.acknowledge().map_err(|e| e.to_string())?;
+                if let Some(command) = self.rx.try_receive().map_err(|e| e.to_string())? {
+                    if command.answers_state == sequence {
+                        return Ok(Some(command));
+                    }
+                }
                 self.rx.wait(deadline - now).map_err(|e| e.to_string())?;
             }
         }
@@ -445,25 +500,32 @@ impl Link for UdpLink {
     }
 }
 
-/// Absolute-deadline pacing: sleeps until the next period boundary; after a long stall (a lost
-/// sample) it restarts from now instead of sending a burst.
+/// Absolute-deadline pacing (CLOCK_MONOTONIC): sleeps until the next period boundary, with a
+/// `lead` polling to it as the real-time plant does (0: sleep to it); after a long stall (a
+/// lost sample) it restarts from now instead of sending a burst. Returns the deadline, ns.
 struct Pacer {
-    next: Instant,
+    next_ns: u64,
+    lead_ns: u64,
+    poller: schemas::timing::Poller,
 }
 
 impl Pacer {
-    fn new() -> Self {
-        Self { next: Instant::now() }
+    fn new(lead: Duration) -> Self {
+        Self { next_ns: monotonic_ns(), lead_ns: lead.as_nanos() as u64, poller: schemas::timing::Poller::spinning() }
     }
 
-    fn wait(&mut self) {
-        self.next += PERIOD;
-        let now = Instant::now();
-        if self.next > now {
-            std::thread::sleep(self.next - now);
-        } else if now - self.next > PERIOD {
-            self.next = now;
+    fn wait(&mut self) -> u64 {
+        let period = PERIOD.as_nanos() as u64;
+        self.next_ns += period;
+        let now = monotonic_ns();
+        if now > self.next_ns + period {
+            self.next_ns = now;
+        } else if self.lead_ns > 0 {
+            schemas::timing::wait_until_ns(self.next_ns, self.lead_ns, &mut self.poller);
+        } else {
+            schemas::timing::sleep_until_ns(self.next_ns);
         }
+        self.next_ns
     }
 }
 
@@ -519,22 +581,43 @@ struct Outcome {
     histogram: Histogram<u64>,
     lost: u64,
     elapsed: Duration,
+    /// CPU time of both processes per recorded round trip, µs.
+    cpu_us: f64,
 }
 
-/// Warm-up, then `samples` paced round trips recorded in ns (fewer if the time budget runs out).
-fn measure(link: &mut dyn Link, peer: &mut Peer, samples: usize) -> BenchResult<Outcome> {
+/// CPU time of this process (getrusage, µs resolution) and of the peer (/proc, clock ticks), s.
+fn cpu_seconds(peer: &Peer) -> f64 {
+    let own = schemas::timing::cpu_usage().process_s;
+    let Some(pid) = peer.child.as_ref().map(Child::id) else { return own };
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let fields: Vec<&str> = stat.rsplit_once(')').map_or(Vec::new(), |(_, rest)| rest.split_whitespace().collect());
+    let tick = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
+    // SAFETY: sysconf has no preconditions.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    own + (tick(11) + tick(12)) / ticks
+}
+
+/// Warm-up, then `samples` round trips paced with `lead` (0: a plain sleep to each deadline),
+/// recorded in ns (fewer if the time budget runs out). Each state carries its deadline and the
+/// period, as the real-time plant's do.
+fn measure(link: &mut dyn Link, peer: &mut Peer, samples: usize, lead: Duration) -> BenchResult<Outcome> {
     let started = Instant::now();
     let mut state = template_state();
     let mut sequence = connect(link, &mut state)?;
     let mut histogram =
         Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| format!("histogram: {e}"))?;
     let (mut lost, mut lost_in_a_row) = (0u64, 0u32);
-    let mut pacer = Pacer::new();
+    let mut pacer = Pacer::new(lead);
+    state.period_ns = PERIOD.as_nanos() as u64;
+    let mut cpu_at_warm = 0.0;
     for i in 0..WARMUP + samples {
         if started.elapsed() > TRANSPORT_BUDGET {
             break;
         }
-        pacer.wait();
+        if i == WARMUP {
+            cpu_at_warm = cpu_seconds(peer);
+        }
+        state.deadline_ns = pacer.wait();
         check_interrupt()?;
         sequence += 1;
         match round_trip(link, &mut state, sequence, ROUND_TRIP_TIMEOUT)? {
@@ -554,7 +637,8 @@ fn measure(link: &mut dyn Link, peer: &mut Peer, samples: usize) -> BenchResult<
             }
         }
     }
-    Ok(Outcome { histogram, lost, elapsed: started.elapsed() })
+    let cpu_us = (cpu_seconds(peer) - cpu_at_warm) * 1e6 / histogram.len().max(1) as f64;
+    Ok(Outcome { histogram, lost, elapsed: started.elapsed(), cpu_us })
 }
 
 /// Stops the peer (stop message, then reap) and merges its result with the measurement's.
@@ -568,10 +652,16 @@ fn finish(link: &mut dyn Link, peer: Peer, measured: BenchResult<Outcome>) -> Be
 }
 
 fn run_ice(transport: Transport, prefix: &str, samples: usize) -> BenchResult<Outcome> {
-    let spin = transport == Transport::IcePoll;
-    let mut link = IceLink::open(prefix, spin)?;
+    let anticipate = transport == Transport::IceDeadline;
+    let mut link = IceLink::open(prefix, if anticipate { POLL_WINDOW } else { Duration::ZERO })?;
     let (mut peer, _) = Peer::spawn(transport, prefix)?;
-    let measured = measure(&mut link, &mut peer, samples);
+    // Deadline-aware: placed as a real-time flight's plant and controller are, one core each.
+    let cores = schemas::timing::allowed_cores();
+    if anticipate {
+        schemas::timing::pin_to_cores(&[schemas::timing::Placement::among(&cores).plant])?;
+    }
+    let measured = measure(&mut link, &mut peer, samples, if anticipate { LEAD } else { Duration::ZERO });
+    let _ = schemas::timing::pin_to_cores(&cores);
     let result = finish(&mut link, peer, measured);
     drop(link);
     remove_domain(prefix);
@@ -600,7 +690,7 @@ fn run_udp(samples: usize) -> BenchResult<Outcome> {
     let mut link = UdpLink::open()?;
     let (mut peer, port) = Peer::spawn(Transport::Udp, "")?;
     link.connect(&port)?;
-    let measured = measure(&mut link, &mut peer, samples);
+    let measured = measure(&mut link, &mut peer, samples, Duration::ZERO);
     finish(&mut link, peer, measured)
 }
 
@@ -647,8 +737,8 @@ fn print_table(results: &[(Transport, Outcome)]) {
     let baseline = results.iter().find(|(t, _)| *t == Transport::Udp).map(|(_, o)| &o.histogram);
     println!();
     println!(
-        "{:<24} {:>9} {:>9} {:>9} | {:>22} | {:>9} {:>6} {:>5} {:>6}",
-        "transport", "p50 µs", "p99 µs", "p99.9 µs", "UDP/x  p50  p99 p99.9", "(max µs)", "n", "lost", "time"
+        "{:<24} {:>9} {:>9} {:>9} | {:>22} | {:>10} | {:>9} {:>6} {:>5} {:>6}",
+        "transport", "p50 µs", "p99 µs", "p99.9 µs", "UDP/x  p50  p99 p99.9", "CPU µs/rt", "(max µs)", "n", "lost", "time"
     );
     for (transport, o) in results {
         let q: Vec<u64> = QUANTILES.iter().map(|(q, _)| o.histogram.value_at_quantile(*q)).collect();
@@ -663,12 +753,13 @@ fn print_table(results: &[(Transport, Outcome)]) {
             None => vec!["    -".into(); 3],
         };
         println!(
-            "{:<24} {:>9.1} {:>9.1} {:>9.1} | {:>22} | {:>9.1} {:>6} {:>5} {:>5.1}s",
+            "{:<24} {:>9.1} {:>9.1} {:>9.1} | {:>22} | {:>10.1} | {:>9.1} {:>6} {:>5} {:>5.1}s",
             transport.name(),
             us(q[0]),
             us(q[1]),
             us(q[2]),
             ratios.join(" "),
+            o.cpu_us,
             us(o.histogram.max()),
             o.histogram.len(),
             o.lost,
@@ -677,6 +768,7 @@ fn print_table(results: &[(Transport, Outcome)]) {
     }
     println!();
     println!("UDP/x: UDP's quantile divided by the transport's (>1 means faster than UDP).");
+    println!("CPU µs/rt: CPU time of both processes (sender and echo) per round trip, polling included.");
     println!("max: information only (scheduler noise on a shared machine), never a criterion.");
     println!("n: round trips recorded (fewer than requested if the {TRANSPORT_BUDGET:?} budget ran out).");
 }

@@ -114,11 +114,10 @@ pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
-/// The share of 1 kHz periods this machine itself misses: a plain loop sleeping to absolute
-/// deadlines for `periods` periods, a period missed when the wake-up is more than half a
-/// period late. Real-time bounds are stated against it, so that a noisy host (a VM whose
+/// What this machine itself allows at 1 kHz: a plain loop sleeping to absolute deadlines for
+/// `periods` periods, a period missed when the wake-up is more than half a period late. Real-time bounds are stated against it, so that a noisy host (a VM whose
 /// vCPUs stall for tens of milliseconds) is told apart from a slow plant.
-pub fn machine_miss_ratio(periods: u32) -> f64 {
+pub fn bare_loop(periods: u32) -> schemas::timing::SleepLoopReport {
     let never = std::sync::atomic::AtomicBool::new(false);
-    schemas::timing::bare_sleep_loop(Duration::from_millis(1), u64::from(periods), &never).miss_ratio()
+    schemas::timing::bare_sleep_loop(Duration::from_millis(1), u64::from(periods), &never)
 }

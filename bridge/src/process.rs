@@ -221,6 +221,8 @@ struct Bridge {
     /// The frames of one datagram that passed the checks (reused).
     inbound: Vec<Inbound>,
     counters: Counters,
+    /// When the bridge started (its CPU share is over the time since).
+    started: Instant,
 }
 
 impl Bridge {
@@ -256,6 +258,7 @@ impl Bridge {
             named: Vec::new(),
             inbound: Vec::new(),
             counters: Counters::default(),
+            started: Instant::now(),
         })
     }
 
@@ -452,6 +455,7 @@ impl Bridge {
             "acks": c.acks,
             "refused": c.refused,
             "profiles_published": c.profiles,
+            "cpu": schemas::timing::cpu_usage().share(self.started.elapsed().as_secs_f64()),
         })
     }
 }

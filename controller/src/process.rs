@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use plant::dynamics::Controls;
 use plant::process::load_flight;
+use plant::process::stats::Latency;
 use schemas::config::Law;
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
@@ -165,6 +166,16 @@ pub struct ControllerReport {
     pub metrics: Metrics,
     /// The log: the columns of [`LOG_COLUMNS`].
     pub log: Vec<[f64; LOG_WIDTH]>,
+    /// Real time: each state's age on arrival, after its deadline, ns.
+    pub state_age: Latency,
+    /// The waiting it was configured with: state lead and poll, answer delay, s.
+    pub waiting: [f64; 3],
+    /// CPU time of the process and its threads, s.
+    pub cpu: schemas::timing::CpuUsage,
+    /// The wall time it ran (from its first state), s.
+    pub wall_s: f64,
+    /// Times it was found preempted while it polled for a state and blocked instead for a while.
+    pub poll_back_offs: u64,
 }
 
 /// Columns of `controller.csv`.
@@ -247,7 +258,14 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     if !(reference_wait.is_finite() && (0.0..=60.0).contains(&reference_wait)) {
         return Err(ControllerError::Setup(format!("--reference-wait {reference_wait}: must be 0 to 60 s")));
     }
-    let report = answer(args, id, &mut flight_law, wings, reference_wait)?;
+    let c = &scenario.controller;
+    let waiting = Waiting {
+        lead_ns: (c.state_lead_s * 1e9).round() as u64,
+        poll_ns: (c.state_poll_s * 1e9).round() as u64,
+        delay_ns: (c.answer_delay_s * 1e9).round() as u64,
+        pin: c.pin_to_core,
+    };
+    let report = answer(args, id, &mut flight_law, wings, reference_wait, &waiting)?;
     if !args.quiet {
         print_report(id, &report);
     }
@@ -309,12 +327,25 @@ fn wing_beams(data: &plant::data::AircraftData) -> Result<[usize; 2], String> {
     Ok(beams)
 }
 
+/// How the controller waits for states and answers them (the scenario's `[controller]`).
+struct Waiting {
+    /// Real time: wake this long before the next state is due and poll.
+    lead_ns: u64,
+    /// Poll at most this long past the due time, then wait on the event.
+    poll_ns: u64,
+    /// Answer this long after a state arrived (0: at once).
+    delay_ns: u64,
+    /// Real time: run on the controller's core.
+    pin: bool,
+}
+
 fn answer(
     args: &ControllerArgs,
     id: u32,
     law: &mut FlightLaw,
     wings: [usize; 2],
     reference_wait_s: f64,
+    waiting: &Waiting,
 ) -> Result<ControllerReport, ControllerError> {
     let node = services::node(&args.prefix, &format!("gtm-controller-{id}"))?;
     let ports = Ports {
@@ -323,9 +354,16 @@ fn answer(
         status: services::controller_status_sender(&node)?,
         reference: services::reference_receiver(&node)?,
     };
-    let mut report = ControllerReport { law: Some(law.law()), ..ControllerReport::default() };
+    let mut report = ControllerReport {
+        law: Some(law.law()),
+        waiting: [waiting.lead_ns as f64 * 1e-9, waiting.poll_ns as f64 * 1e-9, waiting.delay_ns as f64 * 1e-9],
+        ..ControllerReport::default()
+    };
     let mut profile = wait_for_profile(&ports, reference_wait_s, &mut report)?;
-    let Some(first) = next_state(&ports, Duration::from_secs_f64(args.connect_timeout), 0, &mut report)?
+    // Real time: how it polls for the state due next, across the states.
+    let mut poller = schemas::timing::Poller::spinning();
+    let Some((first, first_received_ns)) =
+        next_state(&ports, Duration::from_secs_f64(args.connect_timeout), None, &mut poller, &mut report)?
     else {
         return if services::termination_requested() {
             report.ending = Some(Ending::Signal);
@@ -334,6 +372,18 @@ fn answer(
             Err(ControllerError::NoPlant(args.connect_timeout))
         };
     };
+    if first.flags & plant_flags::LOCKSTEP == 0 {
+        // Real time: a core of its own, away from the plant's main loop, and close timing.
+        if waiting.pin {
+            let core = schemas::timing::Placement::on_this_machine().controller;
+            if let Err(e) = schemas::timing::pin_to_cores(&[core]) {
+                eprintln!("gtm-controller {id}: not pinned, {e}");
+            }
+        }
+        if let Err(e) = schemas::timing::prefer_low_latency() {
+            eprintln!("gtm-controller {id}: {e}");
+        }
+    }
     let mut epoch = first.authority_epoch + 1;
     let mut status =
         ControllerStatus { controller_id: id, epoch, law: law.law().code(), ..ControllerStatus::default() };
@@ -343,8 +393,12 @@ fn answer(
     let mut last_command = Controls::from_array(first.applied_controls);
     let mut sequence = 0u64;
     let silence = Duration::from_secs_f64(args.connect_timeout);
+    let started = Instant::now();
+    let mut received_ns = first_received_ns;
     loop {
-        let received_ns = monotonic_ns();
+        if state.deadline_ns > 0 {
+            report.state_age.record(received_ns.saturating_sub(state.deadline_ns));
+        }
         if let Some(p) = take_profile(&ports, &mut report)? {
             // Several publishers (gtm fly, the MAVLink bridge): the latest sent is in force.
             if profile.is_none_or(|current| p.header.sent_ns >= current.header.sent_ns) {
@@ -370,6 +424,9 @@ fn answer(
         };
         last_command = u;
         sequence += 1;
+        if waiting.delay_ns > 0 {
+            schemas::timing::sleep_until_ns(received_ns + waiting.delay_ns);
+        }
         let mut c = Command {
             answers_state: state.header.sequence,
             state_received_ns: received_ns,
@@ -385,6 +442,8 @@ fn answer(
         };
         ports.commands.send(&c)?;
         report.commands_sent += 1;
+        // Off the critical path: the notifications of the states taken while polling.
+        ports.states.acknowledge()?;
         track(&mut report, &state, &sp, law, wings, &u, args.log_every);
         status.state = controller_state::ACTIVE;
         publish_status(&ports, &mut status, &report, &state, &sp)?;
@@ -392,7 +451,8 @@ fn answer(
             report.ending = Some(Ending::Finished);
             break;
         }
-        let Some(next) = next_state(&ports, silence, state.header.sent_ns, &mut report)? else {
+        let expected = Expected::after(&state, waiting);
+        let Some((next, next_received_ns)) = next_state(&ports, silence, Some(expected), &mut poller, &mut report)? else {
             report.ending =
                 Some(if services::termination_requested() { Ending::Signal } else { Ending::PlantSilent });
             break;
@@ -410,7 +470,7 @@ fn answer(
                 );
             }
             hold = start_bumpless(law, &next, profile.as_ref()).unwrap_or(hold);
-            state = next;
+            (state, received_ns) = (next, next_received_ns);
             continue;
         }
         if (next.authority_epoch, next.authority_controller) > (epoch, id) {
@@ -423,7 +483,7 @@ fn answer(
             // The plant held its failsafe: start again from what it applied.
             hold = start_bumpless(law, &next, profile.as_ref()).unwrap_or(hold);
         }
-        state = next;
+        (state, received_ns) = (next, next_received_ns);
     }
     status.state = controller_state::STOPPED;
     publish_status(
@@ -434,6 +494,9 @@ fn answer(
         &setpoint(profile.as_ref(), &hold, state.header.sim_time_s),
     )?;
     report.sim_time_s = state.header.sim_time_s;
+    report.wall_s = started.elapsed().as_secs_f64();
+    report.poll_back_offs = poller.back_offs();
+    report.cpu = schemas::timing::cpu_usage();
     Ok(report)
 }
 
@@ -476,30 +539,47 @@ fn take_profile(
     Ok(newest)
 }
 
-/// The newest valid state sent after `after_ns` (the send time of the state last answered),
-/// waiting on the state event up to `silence`. Send times order the samples of one plant as
-/// their sequence numbers do, and also those of a plant restarted in the domain, whose
-/// sequence starts again at 1.
+/// The next state a controller expects: newer than the one it answered and, in real time,
+/// due at that state's deadline plus the period.
+struct Expected {
+    after_ns: u64,
+    /// Real time: (sleep until, poll until), CLOCK_MONOTONIC ns.
+    window: Option<(u64, u64)>,
+}
+
+impl Expected {
+    fn after(state: &PlantState, waiting: &Waiting) -> Self {
+        let window = (state.deadline_ns > 0 && state.period_ns > 0 && waiting.lead_ns > 0).then(|| {
+            let due = state.deadline_ns + state.period_ns;
+            (due.saturating_sub(waiting.lead_ns), due + waiting.poll_ns)
+        });
+        Expected { after_ns: state.header.sent_ns, window }
+    }
+}
+
+/// The newest valid state sent after the state last answered, waiting up to `silence`: in real
+/// time, on the state event until the lead before the state is due, then polling until it
+/// comes or the poll runs out, then on the event again (deadline-aware waiting); in lockstep
+/// on the event. `None` when the plant stays silent or a signal asks to stop. Send times order
+/// the samples of one plant as their sequence numbers do, and also those of a plant restarted
+/// in the domain, whose sequence starts again at 1.
 fn next_state(
     ports: &Ports,
     silence: Duration,
-    after_ns: u64,
+    expected: Option<Expected>,
+    poller: &mut schemas::timing::Poller,
     report: &mut ControllerReport,
-) -> Result<Option<PlantState>, ControllerError> {
+) -> Result<Option<(PlantState, u64)>, ControllerError> {
     let give_up = Instant::now() + silence;
+    let after_ns = expected.as_ref().map_or(0, |e| e.after_ns);
+    let window = expected.and_then(|e| e.window);
+    let mut polling = false;
     loop {
-        let mut newest: Option<PlantState> = None;
-        ports.states.acknowledge()?;
-        while let Some(s) = ports.states.try_receive()? {
-            report.states_received += 1;
-            if s.check().is_err() {
-                report.bad_states += 1;
-            } else if s.header.sent_ns > after_ns
-                && newest.is_none_or(|n| s.header.sent_ns > n.header.sent_ns)
-            {
-                newest = Some(s);
-            }
-        }
+        let mut newest: Option<(PlantState, u64)> = None;
+        // Polling costs no system call: the notifications are consumed only once a state was
+        // taken, and the queue is read again after that, so that no state is left behind for
+        // a blocking wait to miss.
+        take_states(ports, after_ns, &mut newest, report)?;
         if newest.is_some() {
             return Ok(newest);
         }
@@ -507,10 +587,54 @@ fn next_state(
         if now >= give_up || services::termination_requested() {
             return Ok(None);
         }
-        if !ports.states.wait(POLL.min(give_up - now))? {
-            ports.states.refresh();
+        let clock = monotonic_ns();
+        if window.is_some_and(|(wake, poll_end)| (wake..poll_end).contains(&clock)) && poller.may_poll() {
+            // Polling: no system call.
+            if !polling {
+                poller.start();
+                polling = true;
+            }
+            poller.pause();
+            continue;
+        }
+        // Before blocking, consume the notifications and take the queue once more: a state
+        // whose notification was consumed must not be left for the wait to miss.
+        ports.states.acknowledge()?;
+        take_states(ports, after_ns, &mut newest, report)?;
+        if newest.is_some() {
+            return Ok(newest);
+        }
+        match window {
+            Some((wake, _)) if clock < wake => {
+                ports.states.wait(Duration::from_nanos(wake - clock).min(POLL))?;
+            }
+            _ => {
+                if !ports.states.wait(POLL.min(give_up - now))? {
+                    ports.states.refresh();
+                }
+            }
         }
     }
+}
+
+/// Takes the queued states, keeping in `newest` the newest valid one sent after `after_ns`
+/// with the time it was taken (CLOCK_MONOTONIC, ns).
+fn take_states(
+    ports: &Ports,
+    after_ns: u64,
+    newest: &mut Option<(PlantState, u64)>,
+    report: &mut ControllerReport,
+) -> Result<(), ControllerError> {
+    while let Some(s) = ports.states.try_receive()? {
+        let received_ns = monotonic_ns();
+        report.states_received += 1;
+        if s.check().is_err() {
+            report.bad_states += 1;
+        } else if s.header.sent_ns > after_ns && newest.is_none_or(|(n, _)| s.header.sent_ns > n.header.sent_ns) {
+            *newest = Some((s, received_ns));
+        }
+    }
+    Ok(())
 }
 
 /// The measurement the law reads from a (checked) state sample.
@@ -662,6 +786,10 @@ fn print_report(id: u32, r: &ControllerReport) {
 /// The report as JSON (`controller_summary.json`).
 pub fn summary_json(r: &ControllerReport) -> serde_json::Value {
     let t = r.sim_time_s.max(1e-9);
+    let [a, b, c] = r.state_age.quantiles();
+    let state_age = serde_json::json!({
+        "p50": a as f64 / 1e3, "p99": b as f64 / 1e3, "p999": c as f64 / 1e3, "samples": r.state_age.len()
+    });
     let rms: Vec<f64> = r.integral_squared_error.iter().map(|e| (e / t).sqrt()).collect();
     serde_json::json!({
         "ending": format!("{:?}", r.ending.unwrap_or(Ending::Signal)),
@@ -681,6 +809,10 @@ pub fn summary_json(r: &ControllerReport) -> serde_json::Value {
         },
         "law": r.law.map(Law::name),
         "metrics": r.metrics,
+        "state_age_us": state_age,
+        "waiting": {"state_lead_s": r.waiting[0], "state_poll_s": r.waiting[1], "answer_delay_s": r.waiting[2]},
+        "cpu": r.cpu.share(r.wall_s),
+        "poll_back_offs": r.poll_back_offs,
     })
 }
 

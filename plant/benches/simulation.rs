@@ -114,7 +114,7 @@ fn main() {
         for r in [1, 4] {
             let mut runs: Vec<(f64, f64, StepTimes)> = (0..3).map(|_| multirate_run(&model, r)).collect();
             runs.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let [balance, other, waiting, propagation, idle] = runs[1].2.per_step_us();
+            let [balance, other, waiting, propagation, idle, _] = runs[1].2.per_step_us();
             println!(
                 "{n:>3} {r:>3} {:>8.1} | {balance:>13.1} {other:>10.1} {waiting:>12.1} | {propagation:>12.1} {idle:>12.1}",
                 1e3 / runs[1].0

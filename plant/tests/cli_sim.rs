@@ -53,6 +53,16 @@ fn bad_scenarios_name_the_file_and_the_field() {
         ("duration_s = 1.0\n[output]\nlog_rate_hz = 5000.0", "output.log_rate_hz", "coupling rate"),
         ("duration_s = 1.0\n[plant]\nfailsafe_timeout_s = 0.0", "plant.failsafe_timeout_s", "positive"),
         ("duration_s = 1.0\n[plant]\nfailsafe_hold = \"zero\"", "", "unknown variant"),
+        ("duration_s = 1.0\n[plant]\ncommand_window_s = 0.001", "plant.command_window_s", "shorter than the coupling period"),
+        ("duration_s = 1.0\n[plant]\ncommand_window_s = -0.1", "plant.command_window_s", "positive"),
+        ("duration_s = 1.0\n[plant]\npublish_lead_s = 0.02", "plant.publish_lead_s", "0 to 0.01"),
+        (
+            "duration_s = 1.0\n[integrator]\ncoupling_rate_hz = 4000.0\nrk4_step_s = 0.00005\n[plant]\ncommand_poll_s = 0.0003",
+            "plant.command_poll_s",
+            "shorter than the coupling period",
+        ),
+        ("duration_s = 1.0\n[controller]\nanswer_delay_s = 0.5", "controller.answer_delay_s", "0 to 0.1"),
+        ("duration_s = 1.0\n[controller]\nstate_poll_s = nan", "controller.state_poll_s", "0 to 0.01"),
         ("duration_s = 1.0\n[controller]\nreduced_modes = 0", "controller.reduced_modes", "1 to 8"),
         ("duration_s = 1.0\n[[setpoint]]\ntime_s = 1.0\nphi_rad = 2.0", "setpoint[0].phi_rad", "must be in"),
         (

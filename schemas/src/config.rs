@@ -50,6 +50,20 @@ pub struct PlantRuntime {
     pub status_rate_hz: f64,
     /// Command limits; the model's control limits when absent.
     pub limits: Option<CommandLimits>,
+    /// Real time: the answer to a state is in time when it arrives within this long after the
+    /// state's deadline; the next step is integrated then at the latest, with the freshest
+    /// valid command, s (half a period when absent; less than a period).
+    pub command_window_s: Option<f64>,
+    /// Real time: the plant sleeps until this long before a state's deadline on an absolute
+    /// timer and polls from then on, so that the state leaves at its deadline although a wake
+    /// from sleep is late by tens to hundreds of µs, s (0: sleep to the deadline itself).
+    pub publish_lead_s: f64,
+    /// Real time: after publishing a state the plant polls for its answer this long, then
+    /// waits on the command event until the end of the window, s.
+    pub command_poll_s: f64,
+    /// Real time: run the plant's main thread and its elastic thread on the cores of
+    /// [`crate::timing::Placement`] (threads that poll around one deadline must not share a core).
+    pub pin_to_cores: bool,
 }
 
 impl Default for PlantRuntime {
@@ -60,6 +74,10 @@ impl Default for PlantRuntime {
             failsafe_hold: FailsafeHold::Trim,
             status_rate_hz: 10.0,
             limits: None,
+            command_window_s: None,
+            publish_lead_s: 200e-6,
+            command_poll_s: 300e-6,
+            pin_to_cores: true,
         }
     }
 }
@@ -93,12 +111,49 @@ fn positive(field: &str, v: f64, max: f64) -> Result<(), ConfigError> {
     }
 }
 
+fn within(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(refuse(field, format!("{v}: must be {lo} to {hi}")))
+    }
+}
+
 impl PlantRuntime {
+    /// The command window for a coupling period `period_s`: the configured one, or half the
+    /// period.
+    pub fn command_window(&self, period_s: f64) -> f64 {
+        self.command_window_s.unwrap_or(0.5 * period_s)
+    }
+
+    /// Checks the timing against the coupling period: the window must end before the next
+    /// deadline, and the lead and the poll fit in a period.
+    pub fn validate_timing(&self, period_s: f64) -> Result<(), ConfigError> {
+        let window = self.command_window(period_s);
+        if window >= period_s {
+            return Err(refuse(
+                "plant.command_window_s",
+                format!("{window}: must be shorter than the coupling period ({period_s} s)"),
+            ));
+        }
+        for (field, v) in [("plant.publish_lead_s", self.publish_lead_s), ("plant.command_poll_s", self.command_poll_s)] {
+            if v >= period_s {
+                return Err(refuse(field, format!("{v}: must be shorter than the coupling period ({period_s} s)")));
+            }
+        }
+        Ok(())
+    }
+
     /// Checks the ranges; the error names the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("plant.failsafe_timeout_s", self.failsafe_timeout_s, 10.0)?;
         positive("plant.lockstep_timeout_s", self.lockstep_timeout_s, 3600.0)?;
         positive("plant.status_rate_hz", self.status_rate_hz, 1000.0)?;
+        if let Some(w) = self.command_window_s {
+            positive("plant.command_window_s", w, 1.0)?;
+        }
+        within("plant.publish_lead_s", self.publish_lead_s, 0.0, 0.01)?;
+        within("plant.command_poll_s", self.command_poll_s, 0.0, 0.01)?;
         if let Some(l) = &self.limits {
             let names = ["thrust_n", "aileron_rad", "elevator_rad", "rudder_rad"];
             for (name, [lo, hi]) in names.iter().zip(l.ranges()) {
@@ -210,6 +265,17 @@ pub struct ControllerRuntime {
     pub reference_wait_s: f64,
     /// The adaptive augmentation (laws `mrac` and `ocm`).
     pub adaptive: AdaptiveConfig,
+    /// Real time: the controller sleeps until this long before the next state is due (the
+    /// last state's deadline plus the period) and polls from then on, s (0: wait on the event).
+    pub state_lead_s: f64,
+    /// Real time: it polls at most this long past the state's due time, then waits on the
+    /// state event, s.
+    pub state_poll_s: f64,
+    /// A delay the controller adds before answering, s: to try a plant's command window
+    /// (0 in flight).
+    pub answer_delay_s: f64,
+    /// Real time: run on the controller's core of [`crate::timing::Placement`].
+    pub pin_to_core: bool,
 }
 
 impl Default for ControllerRuntime {
@@ -219,6 +285,10 @@ impl Default for ControllerRuntime {
             reduced_modes: 2,
             reference_wait_s: 0.0,
             adaptive: AdaptiveConfig::default(),
+            state_lead_s: 200e-6,
+            state_poll_s: 300e-6,
+            answer_delay_s: 0.0,
+            pin_to_core: true,
         }
     }
 }
@@ -236,6 +306,9 @@ impl ControllerRuntime {
             let reason = format!("{}: must be 0 to 60", self.reference_wait_s);
             return Err(refuse("controller.reference_wait_s", reason));
         }
+        within("controller.state_lead_s", self.state_lead_s, 0.0, 0.01)?;
+        within("controller.state_poll_s", self.state_poll_s, 0.0, 0.01)?;
+        within("controller.answer_delay_s", self.answer_delay_s, 0.0, 0.1)?;
         self.adaptive.validate()
     }
 }

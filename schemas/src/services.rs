@@ -6,7 +6,7 @@
 //!
 //! | service | payload | history | subscriber buffer | publishers | event |
 //! |---|---|---|---|---|---|
-//! | `gtm/plant/state` | [`PlantState`] | 1 (a late controller gets the current state) | 4 | 1 | yes |
+//! | `gtm/plant/state` | [`PlantState`] | 1 (a late controller gets the current state) | 32 (the bridge, waking every 2 ms, misses none of a lockstep flight up to 16x real time) | 1 | yes |
 //! | `gtm/controller/command` | [`Command`] | 0 | 8 (none lost between two steps) | 8 | yes |
 //! | `gtm/plant/status` | [`PlantStatus`] | 1 | 2 | 1 | no |
 //! | `gtm/controller/status` | [`ControllerStatus`] | 1 | 4 | 8 | no |
@@ -179,7 +179,7 @@ fn pubsub<T: fmt::Debug + ZeroCopySend>(
 
 /// `gtm/plant/state`.
 pub fn plant_state(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, PlantState, ()>, IpcError> {
-    pubsub(node, PLANT_STATE, Qos { history: 1, buffer: 4, publishers: 1, subscribers: 8 })
+    pubsub(node, PLANT_STATE, Qos { history: 1, buffer: 32, publishers: 1, subscribers: 8 })
 }
 
 /// `gtm/controller/command`.

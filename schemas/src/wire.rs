@@ -10,7 +10,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The schema version carried in every type name.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Elastic coordinates a state sample can carry: 6 beams × 2 displacements × 12 shape functions.
 pub const MAX_ELASTIC: usize = 144;
@@ -24,7 +24,7 @@ pub const MAX_SETPOINTS: usize = 32;
 /// What every sample starts with: the sender's sequence number (from 1), its monotonic clock
 /// (CLOCK_MONOTONIC, ns) when it sent, and the simulation time the sample refers to.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.SampleHeader.v1")]
+#[type_name("gtm.SampleHeader.v2")]
 #[repr(C)]
 pub struct SampleHeader {
     /// Sequence number, counting from 1 per publisher.
@@ -47,7 +47,7 @@ pub mod plant_flags {
 
 /// The plant's state after a step: what a controller and a ground station need.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("gtm.PlantState.v1")]
+#[type_name("gtm.PlantState.v2")]
 #[repr(C)]
 pub struct PlantState {
     /// Sequence = step index + 1; `sim_time_s` = time of this state.
@@ -102,6 +102,16 @@ pub struct PlantState {
     pub elastic: [f64; MAX_ELASTIC],
     /// Their rates q̇_e.
     pub elastic_rate: [f64; MAX_ELASTIC],
+    /// Real time: the state's deadline, the plant's CLOCK_MONOTONIC in ns, at which it is
+    /// published (its lateness is `header.sent_ns` − this); 0 in lockstep and before the clock
+    /// starts (docs/runtime.md §3).
+    pub deadline_ns: u64,
+    /// Real time: the period between deadlines, ns (the next state is due at `deadline_ns` +
+    /// this); 0 in lockstep.
+    pub period_ns: u64,
+    /// Real time: the answer to this state is in time when it arrives within this long after
+    /// `deadline_ns`; 0 in lockstep.
+    pub command_window_ns: u64,
 }
 
 impl Default for PlantState {
@@ -133,13 +143,16 @@ impl Default for PlantState {
             modal_rate: [0.0; MAX_MODES],
             elastic: [0.0; MAX_ELASTIC],
             elastic_rate: [0.0; MAX_ELASTIC],
+            deadline_ns: 0,
+            period_ns: 0,
+            command_window_ns: 0,
         }
     }
 }
 
 /// A controller's command, answering one state sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.Command.v1")]
+#[type_name("gtm.Command.v2")]
 #[repr(C)]
 pub struct Command {
     /// The controller's sequence; `sim_time_s` = time of the answered state.
@@ -192,7 +205,7 @@ pub type Quantiles = [u64; 3];
 
 /// The plant's running statistics, published at a low rate and at the end.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.PlantStatus.v1")]
+#[type_name("gtm.PlantStatus.v2")]
 #[repr(C)]
 pub struct PlantStatus {
     /// Status sequence; `sim_time_s` = current simulation time.
@@ -213,11 +226,11 @@ pub struct PlantStatus {
     pub steps: u64,
     /// Commands applied.
     pub commands_applied: u64,
-    /// Real time: steps whose answer arrived after the next deadline.
+    /// Real time: states whose answer did not arrive within the command window.
     pub late_commands: u64,
     /// Steps with no answer at all (lockstep timeout, or real time without any fresh command).
     pub missing_commands: u64,
-    /// Real time: steps that started later than one period after their deadline.
+    /// Real time: states published more than half a period after their deadline.
     pub overruns: u64,
     /// FAILSAFE episodes entered.
     pub failsafe_episodes: u64,
@@ -233,8 +246,8 @@ pub struct PlantStatus {
     pub controller_compute_ns: Quantiles,
     /// Command sent → received by the plant.
     pub controller_to_plant_ns: Quantiles,
-    /// Step start lateness against its deadline (real time), ns.
-    pub step_lateness_ns: Quantiles,
+    /// Real time: state publication after its deadline, ns.
+    pub publish_lateness_ns: Quantiles,
 }
 
 /// States of a controller.
@@ -251,7 +264,7 @@ pub mod controller_state {
 
 /// A controller's status.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.ControllerStatus.v1")]
+#[type_name("gtm.ControllerStatus.v2")]
 #[repr(C)]
 pub struct ControllerStatus {
     /// Status sequence; `sim_time_s` of the last answered state.
@@ -277,7 +290,7 @@ pub struct ControllerStatus {
 /// One point of a reference profile: from `time_s`, the setpoint moves linearly over `ramp_s`
 /// from the previous point's values to these (a step when `ramp_s` = 0).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.SetpointPoint.v1")]
+#[type_name("gtm.SetpointPoint.v2")]
 #[repr(C)]
 pub struct SetpointPoint {
     /// Simulation time the change starts, s.
@@ -297,7 +310,7 @@ pub struct SetpointPoint {
 /// The reference the controller tracks, as a time profile (the newest profile replaces the
 /// previous one); deterministic in lockstep since it is a function of simulation time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.ReferenceProfile.v1")]
+#[type_name("gtm.ReferenceProfile.v2")]
 #[repr(C)]
 pub struct ReferenceProfile {
     /// Profile sequence.
@@ -319,7 +332,8 @@ const _: () = {
     assert!(offset_of!(PlantState, applied_command_sequence) == 24);
     assert!(offset_of!(PlantState, position_ned_m) == 56);
     assert!(offset_of!(PlantState, elastic) == 56 + 15 * 8 + 6 * 8 + 4 * 8 + 12 * 8 + 16 * 8);
-    assert!(size_of::<PlantState>() == offset_of!(PlantState, elastic) + 2 * MAX_ELASTIC * 8);
+    assert!(offset_of!(PlantState, deadline_ns) == offset_of!(PlantState, elastic) + 2 * MAX_ELASTIC * 8);
+    assert!(size_of::<PlantState>() == offset_of!(PlantState, deadline_ns) + 3 * 8);
     assert!(size_of::<Command>() == 24 + 8 + 8 + 4 + 4 + 32);
     assert!(offset_of!(Command, controls) == 48);
     assert!(size_of::<PlantStatus>() == 24 + 16 + 8 + 32 + 7 * 8 + 8 * reject::KINDS + 5 * 24);

@@ -68,7 +68,7 @@ fn a_schema_version_mismatch_is_a_clear_error_at_open() {
     let d = node(&p2, "new").unwrap();
     let Err(e) = services::command(&d) else { panic!("mismatch accepted") };
     let text = e.to_string();
-    assert!(text.contains("incompatible schema") && text.contains("gtm.Command.v1"), "{text}");
+    assert!(text.contains("incompatible schema") && text.contains("gtm.Command.v2"), "{text}");
 }
 
 #[test]

@@ -285,6 +285,7 @@ impl Instance {
             coupling_rate_hz: i.coupling_rate_hz,
             elastic_substeps: i.elastic_substeps,
             handoff: Handoff::PACED,
+            elastic_core: None,
         };
         let x0 = sim::initial_state(&prepared);
         let integrator = MultiRate::new(model, &x0, &prepared.trim.controls, &env, options)

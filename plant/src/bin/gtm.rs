@@ -137,8 +137,8 @@ enum Command {
         /// Skip the plots.
         #[arg(long)]
         no_plots: bool,
-        /// Real time under SCHED_FIFO: the plant at this priority (1–99), the controller one
-        /// below (needs root or CAP_SYS_NICE; normal priority otherwise).
+        /// Real time under SCHED_FIFO: the plant and the controller at this priority (1–99;
+        /// needs root or CAP_SYS_NICE; normal priority otherwise).
         #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
         rt_priority: Option<i32>,
         /// Control law (baseline, mrac, ocm), instead of the scenario's `[controller] law`.

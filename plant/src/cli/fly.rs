@@ -117,8 +117,13 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
     let mut plant = with_order(common(&plant_exe));
     plant.args(["--mode", mode]);
     if let (Some(p), false) = (args.rt_priority, args.lockstep) {
-        plant.arg("--rt-priority").arg(p.to_string());
-        controller.arg("--rt-priority").arg((p - 1).max(1).to_string());
+        // One priority for both: with two cores the controller shares one with the plant's
+        // elastic thread, which polls (yielding) for its job as the controller computes it;
+        // below that thread's priority the controller was held off until the poll ended
+        // (plant→controller p50 67 µs against 10 µs).
+        let p = p.to_string();
+        plant.arg("--rt-priority").arg(&p);
+        controller.arg("--rt-priority").arg(&p);
     }
     let controller = controller.spawn();
     children
@@ -246,6 +251,25 @@ fn terminate(children: &Children, done: &[Option<ExitStatus>], which: impl Fn(&s
     }
 }
 
+/// A process's CPU share from its summary's `cpu`: "0.93 (gtm-plant 0.61, gtm-elastic 0.32)".
+fn cpu_share(cpu: &serde_json::Value) -> String {
+    let share = cpu["share"].as_f64().unwrap_or(f64::NAN);
+    let threads: Vec<String> = cpu["threads"]
+        .as_object()
+        .map(|m| {
+            m.iter()
+                .filter(|(_, t)| m.len() > 1 && t["share"].as_f64().is_some_and(|s| s >= 0.005))
+                .map(|(name, t)| format!("{name} {:.2}", t["share"].as_f64().unwrap_or(f64::NAN)))
+                .collect()
+        })
+        .unwrap_or_default();
+    if threads.is_empty() {
+        format!("{share:.2}")
+    } else {
+        format!("{share:.2} ({})", threads.join(", "))
+    }
+}
+
 pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
     let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
     serde_json::from_str(&text).map_err(|e| fail(&path.display().to_string(), e))
@@ -323,7 +347,7 @@ fn report(
     let _ = writeln!(t, "               controller→plant {}", q("controller_to_plant_us"));
     let _ = writeln!(
         t,
-        "deadlines      {} steps: {} late, {} missing, {} overruns (miss ratio {:.4}); failsafe episodes {}",
+        "deadlines      {} steps: {} answered after the window, {} missing, {} overruns (miss ratio {:.4}); failsafe episodes {}",
         f(&plant, &["steps"]),
         f(&plant, &["late_commands"]),
         f(&plant, &["missing_commands"]),
@@ -331,6 +355,22 @@ fn report(
         f(&plant, &["deadline_miss_ratio"]),
         f(&plant, &["failsafe_episodes"])
     );
+    if mode == "realtime" {
+        let _ = writeln!(
+            t,
+            "schedule       period {:.0} µs, command window {:.0} µs; state published after its deadline {}",
+            f(&plant, &["schedule", "period_s"]) * 1e6,
+            f(&plant, &["schedule", "command_window_s"]) * 1e6,
+            q("publish_lateness_us")
+        );
+        let _ = writeln!(
+            t,
+            "  state age    at the controller, after the deadline: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
+            f(&controller, &["state_age_us", "p50"]),
+            f(&controller, &["state_age_us", "p99"]),
+            f(&controller, &["state_age_us", "p999"])
+        );
+    }
     if let Some(h) = floor {
         let _ = writeln!(
             t,
@@ -382,6 +422,13 @@ fn report(
             b["defects_total"]
         );
     }
+    let _ = writeln!(
+        t,
+        "cpu            of one core: plant {}; controller {}{}",
+        cpu_share(&plant["cpu"]),
+        cpu_share(&controller["cpu"]),
+        bridge.as_ref().map_or(String::new(), |b| format!("; bridge {}", cpu_share(&b["cpu"])))
+    );
     let host_floor = floor.map(|h| {
         serde_json::json!({
             "periods": h.periods, "misses": h.misses, "miss_ratio": h.miss_ratio(),

@@ -183,6 +183,10 @@ pub(super) struct ElasticJob {
     pub rigid_impulse: [f64; 6],
     /// Out: how long the propagation took, s.
     pub propagation_s: f64,
+    /// When the main thread handed it over.
+    pub handed_at: Option<Instant>,
+    /// Out: how long the elastic thread took to pick it up, s.
+    pub pickup_s: f64,
 }
 
 impl ElasticJob {
@@ -198,6 +202,8 @@ impl ElasticJob {
             install: None,
             rigid_impulse: [0.0; 6],
             propagation_s: 0.0,
+            handed_at: None,
+            pickup_s: 0.0,
         }
     }
 }
@@ -285,6 +291,7 @@ impl ElasticThread {
     /// and held over it; the rest of the feedback is inside the propagator.
     pub fn advance(&mut self, job: &mut ElasticJob) {
         let started = Instant::now();
+        job.pickup_s = job.handed_at.map_or(0.0, |at| (started - at).as_secs_f64());
         self.propagate(job);
         job.propagation_s = started.elapsed().as_secs_f64();
     }
@@ -462,7 +469,8 @@ impl Drop for PropagatorRefresh {
 }
 
 /// The refresh worker runs at normal priority even when the plant's threads run under
-/// SCHED_FIFO (threads inherit their creator's policy): it must never take a core from them.
+/// SCHED_FIFO (threads inherit their creator's policy and cores): it must never take a core
+/// from them.
 fn normal_priority() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param. A refusal leaves the

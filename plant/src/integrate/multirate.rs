@@ -108,6 +108,8 @@ pub struct MultiRateOptions {
     pub elastic_substeps: usize,
     /// How the elastic thread waits for the next macro step.
     pub handoff: Handoff,
+    /// The core the elastic thread runs on (`None`: any).
+    pub elastic_core: Option<usize>,
 }
 
 /// Elastic sub-steps per macro step unless asked otherwise: one. The elastic block is
@@ -118,7 +120,12 @@ pub const DEFAULT_ELASTIC_SUBSTEPS: usize = 1;
 
 impl Default for MultiRateOptions {
     fn default() -> Self {
-        Self { coupling_rate_hz: 1000.0, elastic_substeps: DEFAULT_ELASTIC_SUBSTEPS, handoff: Handoff::THROUGHPUT }
+        Self {
+            coupling_rate_hz: 1000.0,
+            elastic_substeps: DEFAULT_ELASTIC_SUBSTEPS,
+            handoff: Handoff::THROUGHPUT,
+            elastic_core: None,
+        }
     }
 }
 
@@ -132,8 +139,10 @@ impl Default for MultiRateOptions {
 /// real-time plant sends them: it blocks until `lead` before the next is due and polls from
 /// then on (for at most twice `lead`, then blocks), so that it is awake when the job comes —
 /// waking a parked thread from an idle core took 100–200 µs on a 2-core VM, more than the
-/// step's force balance it should overlap. Jobs that come earlier (lockstep faster than real
-/// time) find it blocked and wake it as without `lead`.
+/// step's force balance it should overlap. Only for an elastic thread with a core of its own
+/// (three cores or more): beside the controller, which polls for its state at the same time,
+/// it blocks (`PACED`). Jobs that come earlier (lockstep faster than real time) find it
+/// blocked and wake it as without `lead`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Handoff {
     /// Busy polls.
@@ -147,11 +156,14 @@ pub struct Handoff {
 impl Handoff {
     /// Steps back to back: poll for a while.
     pub const THROUGHPUT: Self = Self { spins: 2_000, yields: 2_000, lead: None };
-    /// Paced steps with idle time between (lockstep, whose steps wait for the controller):
-    /// block after a short spin.
+    /// Paced steps with idle time between: block after a short spin.
     pub const PACED: Self = Self { spins: 200, yields: 0, lead: None };
-    /// Real time at the coupling rate: block, but be awake and polling 150 µs before the next
-    /// job is due.
+    /// Steps a short wait apart on a machine shared with other processes (a lockstep plant
+    /// waits a round trip to its controller): poll yielding the processor, so that a thread
+    /// that waits for a core gets it, then block.
+    pub const YIELDING: Self = Self { spins: 0, yields: 3_000, lead: None };
+    /// Real time at the coupling rate, on a core of its own: block, but be awake and polling
+    /// 150 µs before the next job is due.
     pub const REAL_TIME: Self = Self { spins: 200, yields: 0, lead: Some(Duration::from_micros(150)) };
 }
 
@@ -213,6 +225,8 @@ pub struct StepTimes {
     pub elastic_propagation_s: f64,
     /// The elastic thread waiting for a job (or handing it back).
     pub elastic_waiting_s: f64,
+    /// From the main thread's hand-over of a job to the elastic thread's start on it.
+    pub elastic_pickup_s: f64,
 }
 
 impl StepTimes {
@@ -226,12 +240,13 @@ impl StepTimes {
         self.main_waiting_s += wait;
         self.main_other_s += total - balance - wait;
         self.elastic_propagation_s += job.propagation_s;
+        self.elastic_pickup_s += job.pickup_s;
         self.elastic_waiting_s += (total - job.propagation_s).max(0.0);
     }
 
     /// Per step, µs: (force balance, other main work, main waiting, elastic propagation,
-    /// elastic waiting).
-    pub fn per_step_us(&self) -> [f64; 5] {
+    /// elastic waiting, elastic pick-up).
+    pub fn per_step_us(&self) -> [f64; 6] {
         let n = self.steps.max(1) as f64 / 1e6;
         [
             self.force_balance_s / n,
@@ -239,6 +254,7 @@ impl StepTimes {
             self.main_waiting_s / n,
             self.elastic_propagation_s / n,
             self.elastic_waiting_s / n,
+            self.elastic_pickup_s / n,
         ]
     }
 }
@@ -403,13 +419,18 @@ fn receive_spinning<T>(rx: &Receiver<T>, handoff: Handoff) -> Result<T, crossbea
 const WARM_UP_WAIT: Duration = Duration::from_micros(200);
 
 /// Waits for a job due one `period` after `last` ([`Handoff::lead`]): blocks until `lead`
-/// before it is due, then polls until twice `lead` after that, then blocks.
+/// before it is due, then spins (`poller`, on a core of its own) until `lead` after it, then
+/// blocks; blocks at once while the poller backs off.
 fn receive_anticipating<T>(
     rx: &Receiver<T>,
     last: Instant,
     period: Duration,
     lead: Duration,
+    poller: &mut schemas::timing::Poller,
 ) -> Result<T, crossbeam_channel::RecvError> {
+    if !poller.may_poll() {
+        return rx.recv();
+    }
     let due = last + period;
     match rx.recv_deadline(due.checked_sub(lead).unwrap_or(due)) {
         Ok(value) => return Ok(value),
@@ -417,11 +438,12 @@ fn receive_anticipating<T>(
         Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
     }
     let give_up = due + lead;
+    poller.start();
     loop {
         match rx.try_recv() {
             Ok(value) => return Ok(value),
             Err(crossbeam_channel::TryRecvError::Disconnected) => return Err(crossbeam_channel::RecvError),
-            Err(crossbeam_channel::TryRecvError::Empty) if Instant::now() < give_up => std::hint::spin_loop(),
+            Err(crossbeam_channel::TryRecvError::Empty) if Instant::now() < give_up => poller.pause(),
             Err(crossbeam_channel::TryRecvError::Empty) => return rx.recv(),
         }
     }
@@ -434,8 +456,18 @@ fn spawn_elastic_thread(
     ready: Sender<()>,
     handoff: Handoff,
     period: Duration,
+    core: Option<usize>,
 ) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new().name("gtm-elastic".into()).spawn(move || {
+        if let Some(core) = core {
+            // Real time: its own core, and close timing of its wakes.
+            if let Err(e) = schemas::timing::pin_to_cores(&[core]) {
+                eprintln!("gtm-elastic: not pinned, {e}");
+            }
+            if let Err(e) = schemas::timing::prefer_low_latency() {
+                eprintln!("gtm-elastic: {e}");
+            }
+        }
         // A thread's first blocking wait on a channel allocates its waiting context: wait once
         // here, before any job can come (the main thread waits for `ready`), not in a step.
         let _ = jobs.recv_timeout(WARM_UP_WAIT);
@@ -443,9 +475,10 @@ fn spawn_elastic_thread(
             return;
         }
         let mut last: Option<Instant> = None;
+        let mut poller = schemas::timing::Poller::spinning();
         loop {
             let received = match (handoff.lead, last) {
-                (Some(lead), Some(at)) => receive_anticipating(&jobs, at, period, lead),
+                (Some(lead), Some(at)) => receive_anticipating(&jobs, at, period, lead, &mut poller),
                 _ => receive_spinning(&jobs, handoff),
             };
             let Ok(mut job) = received else { break };
@@ -545,6 +578,7 @@ impl MultiRate {
             ready_tx,
             options.handoff,
             Duration::from_secs_f64(macro_step),
+            options.elastic_core,
         )
         .map_err(|_| MultiRateError::ElasticThread)?;
         // The same once-only allocation on this side (no job is in flight yet).
@@ -732,6 +766,7 @@ impl MultiRate {
         let rigid_rest = self.rigid_rest(condition, &job.eta, &job.eta_dot);
         let predicted_impulse = (self.modal.fixed_rows::<6>(0) - rigid_rest) * self.macro_step;
         self.predict_elastic(&job.eta, &job.eta_dot, changed);
+        job.handed_at = Some(Instant::now());
         self.jobs
             .as_ref()
             .ok_or(MultiRateError::ElasticThread)?

@@ -160,6 +160,12 @@ pub struct PlantReport {
     pub propagator_refreshes: u64,
     /// Where the integrator's steps spent their time.
     pub integrator_times: StepTimes,
+    /// The real-time schedule: period, command window, publish lead, command poll, s.
+    pub schedule: [f64; 4],
+    /// Times the main thread, found preempted while it polled, blocked instead for a while.
+    pub poll_back_offs: u64,
+    /// CPU time of the process and its threads (main, elastic, propagator), s.
+    pub cpu: schemas::timing::CpuUsage,
 }
 
 /// Settings of one plant run.
@@ -176,6 +182,30 @@ pub struct PlantRun<'a> {
     pub verbose: bool,
 }
 
+/// The real-time schedule of a flight, ns (docs/runtime.md §3).
+#[derive(Clone, Copy)]
+struct Timing {
+    period_ns: u64,
+    /// The answer to a state is in time within this long after its deadline.
+    command_window_ns: u64,
+    /// The plant wakes this long before a deadline and polls to it.
+    publish_lead_ns: u64,
+    /// After publishing, it polls this long for the answer before waiting on the event.
+    command_poll_ns: u64,
+}
+
+impl Timing {
+    fn of(runtime: &PlantRuntime, period_s: f64) -> Self {
+        let ns = |s: f64| (s * 1e9).round() as u64;
+        Timing {
+            period_ns: ns(period_s),
+            command_window_ns: ns(runtime.command_window(period_s)),
+            publish_lead_ns: ns(runtime.publish_lead_s),
+            command_poll_ns: ns(runtime.command_poll_s),
+        }
+    }
+}
+
 /// The loop's working set: ports, integrator, gate, statistics, the sample being built.
 struct Plant<'a> {
     p: &'a Prepared,
@@ -190,8 +220,8 @@ struct Plant<'a> {
     projection: DMatrix<f64>,
     sample: Box<PlantState>,
     status: Box<PlantStatus>,
-    /// Sequence and send time of the state in force.
-    published: (u64, u64),
+    /// Sequence, send time and deadline (0: none) of the state in force.
+    published: (u64, u64, u64),
     /// Newest state answered by an accepted command.
     answered: u64,
     /// The freshest accepted command and when it arrived.
@@ -200,8 +230,13 @@ struct Plant<'a> {
     failsafe: bool,
     applied: (Controls, u64),
     ranges: [[f64; 2]; 4],
-    /// Time spent in this step's iceoryx2 sends (state and status).
+    /// Time spent in this step's iceoryx2 calls off the critical path: the sends (state and
+    /// status) and the consumption of the command notifications.
     sending: Duration,
+    /// The schedule; its period and command window are carried by every real-time state.
+    timing: Timing,
+    /// How the main thread polls before a state's deadline and for its answer (real time).
+    poller: schemas::timing::Poller,
     /// The scenario's input delay between the clamped controls and the integrator.
     delay: sim::ControlDelay,
 }
@@ -236,7 +271,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         projection,
         sample: Box::default(),
         status: Box::default(),
-        published: (0, 0),
+        published: (0, 0, 0),
         answered: 0,
         latest: None,
         last_valid: p.trim.controls,
@@ -244,6 +279,8 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         applied: (p.trim.controls, 0),
         ranges,
         sending: Duration::ZERO,
+        timing: Timing::of(&runtime, 1.0 / p.scenario.integrator.coupling_rate_hz),
+        poller: schemas::timing::Poller::spinning(),
         delay: p.control_delay(),
     };
     plant.fly(run)
@@ -265,20 +302,36 @@ impl Plant<'_> {
         let p = self.p;
         let model = &p.model;
         let x0 = sim::initial_state(p);
+        let placement = (self.mode == Mode::Realtime && self.runtime.pin_to_cores)
+            .then(schemas::timing::Placement::on_this_machine);
         let options = MultiRateOptions {
             coupling_rate_hz: p.scenario.integrator.coupling_rate_hz,
             elastic_substeps: p.scenario.integrator.elastic_substeps,
-            // Steps are separated by the round trip to the controller in both modes: an elastic
-            // thread polling through it took a core from the controller (in lockstep the rest
-            // of the plant's step took 34 µs instead of 10 at n = 5). In real time the jobs
-            // come at the coupling rate, and the elastic thread wakes ahead of them.
-            handoff: match self.mode {
-                Mode::Lockstep => Handoff::PACED,
-                Mode::Realtime => Handoff::REAL_TIME,
+            // Lockstep: steps a round trip to the controller apart, which the elastic thread
+            // polls through yielding (a busy poll took a core from the controller). Real time:
+            // the jobs come at the coupling rate; on a core of its own the elastic thread
+            // wakes ahead of them, beside the plant's main thread it blocks (they take turns).
+            handoff: match (self.mode, placement) {
+                (Mode::Lockstep, _) => Handoff::YIELDING,
+                (Mode::Realtime, Some(cores)) if cores.elastic_alone() => Handoff::REAL_TIME,
+                (Mode::Realtime, _) => Handoff::PACED,
             },
+            elastic_core: placement.map(|cores| cores.elastic),
         };
         let mut integrator =
             MultiRate::new(model, &x0, &p.trim.controls, &self.env, options).map_err(SimError::Integrator)?;
+        // Pinned after the integrator started its threads: the elastic thread pins itself, the
+        // propagator worker keeps the process's cores.
+        if let Some(cores) = placement {
+            if let Err(e) = schemas::timing::pin_to_cores(&[cores.plant]) {
+                eprintln!("gtm-plant: not pinned, {e}");
+            }
+        }
+        if self.mode == Mode::Realtime {
+            if let Err(e) = schemas::timing::prefer_low_latency() {
+                eprintln!("gtm-plant: {e}");
+            }
+        }
         let period = 1.0 / options.coupling_rate_hz;
         let steps = (run.duration_s / period).round() as u64;
         let log_every = ((options.coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
@@ -287,8 +340,12 @@ impl Plant<'_> {
         let mut rows = Vec::with_capacity(columns.len() * (steps / log_every + 2) as usize);
         let mut interrupted = false;
         let mut diverged_at_s = None;
-        self.publish_state(0, &integrator, 0.0, 0)?;
-        let mut clock: Option<Instant> = None;
+        let timing = self.timing;
+        self.prepare_state(0, &integrator, 0.0, 0, 0);
+        self.send_state()?;
+        // Real time: state k's deadline is t₀ + k P, t₀ when the first answer arrived (a
+        // controller designing its law at start-up is not a missed deadline).
+        let mut clock: Option<u64> = None;
         // The wall time counts from the first answer (not the controller's start-up).
         let mut started: Option<Instant> = None;
         let mut k = 0;
@@ -296,14 +353,11 @@ impl Plant<'_> {
             let t = k as f64 * period;
             let misses_before = self.stats.late_commands + self.stats.missing_commands;
             let command = match (self.mode, clock) {
-                (Mode::Realtime, Some(t0)) => {
-                    let deadline = t0 + Duration::from_secs_f64((k + 1) as f64 * period);
-                    self.obtain_realtime(deadline)?
-                }
+                (Mode::Realtime, Some(t0)) => self.obtain_in_window(t0 + k * timing.period_ns)?,
                 _ => {
                     let c = self.obtain_lockstep()?;
                     if self.mode == Mode::Realtime && c.is_some() {
-                        clock = Some(Instant::now() - Duration::from_secs_f64(period * k as f64));
+                        clock = Some(monotonic_ns() - k * timing.period_ns);
                     }
                     if c.is_some() && started.is_none() {
                         started = Some(Instant::now());
@@ -331,10 +385,34 @@ impl Plant<'_> {
             self.stats.steps += 1;
             k += 1;
             let flags = if k == steps { plant_flags::FINISHED } else { 0 };
-            let published = self.publish_state(k, &integrator, k as f64 * period, flags)?;
-            self.stats.step_compute.record(published.duration_since(computing).as_nanos() as u64);
-            if let (Mode::Realtime, Some(t0)) = (self.mode, clock) {
-                let overrun = self.record_lateness(t0, k, period, published);
+            let deadline = clock.map_or(0, |t0| t0 + k * timing.period_ns);
+            self.prepare_state(k, &integrator, k as f64 * period, flags, deadline);
+            // Off the critical path: the notifications of the commands taken while polling
+            // (counted with the sends, as the step's IPC).
+            let acknowledging = Instant::now();
+            self.before_blocking()?;
+            self.sending += acknowledging.elapsed();
+            let prepared = computing.elapsed();
+            self.stats.step_compute.record(prepared.as_nanos() as u64);
+            if deadline > 0 {
+                // Fixed phase: the state leaves at its deadline.
+                // Commands that come meanwhile (a claim for authority after the holder's
+                // answer) are taken as they come: under a flood of them the queue would keep
+                // only the newest few until the next window.
+                let mut poller = self.poller;
+                let woke = schemas::timing::wait_until_ns_with(deadline, timing.publish_lead_ns, &mut poller, |t| {
+                    self.take_commands_until(t)
+                });
+                self.poller = poller;
+                self.stats.wake_lateness.record(woke?);
+            }
+            let sent_at = Instant::now();
+            let sent = self.send_state()?;
+            if deadline > 0 {
+                let late = sent.saturating_sub(deadline);
+                self.stats.publish_lateness.record(late);
+                let overrun = late > timing.period_ns / 2;
+                self.stats.overruns += u64::from(overrun);
                 let commanded = self.stats.late_commands + self.stats.missing_commands;
                 if overrun || commanded > misses_before {
                     self.stats.deadline_misses += 1;
@@ -348,7 +426,7 @@ impl Plant<'_> {
             }
             self.stats.integrator_step.record(integrated.as_nanos() as u64);
             self.stats.publishing.record(self.sending.as_nanos() as u64);
-            let overhead = computing.elapsed().saturating_sub(integrated + self.sending);
+            let overhead = (prepared + sent_at.elapsed()).saturating_sub(integrated + self.sending);
             self.stats.step_overhead.record(overhead.as_nanos() as u64);
         }
         if steps > 0 && k == steps {
@@ -382,29 +460,21 @@ impl Plant<'_> {
             elastic_substeps: integrator.elastic_substeps(),
             propagator_refreshes: integrator.propagator_refreshes(),
             integrator_times: integrator.step_times(),
+            schedule: [timing.period_ns, timing.command_window_ns, timing.publish_lead_ns, timing.command_poll_ns]
+                .map(|ns| ns as f64 * 1e-9),
+            cpu: schemas::timing::cpu_usage(),
+            poll_back_offs: self.poller.back_offs(),
         })
     }
 
-    /// Records how late state k was published; true for an overrun: published after the next
-    /// deadline, so the step's work (waiting for the command until its deadline, then
-    /// integrating) did not fit in its period. A state published within its period is in time
-    /// for the controller to answer before the next deadline; an answer that misses it is
-    /// counted as late.
-    fn record_lateness(&mut self, t0: Instant, k: u64, period: f64, published: Instant) -> bool {
-        let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
-        let late = published.saturating_duration_since(deadline);
-        self.stats.step_lateness.record(late.as_nanos() as u64);
-        let overrun = late.as_secs_f64() > period;
-        self.stats.overruns += u64::from(overrun);
-        overrun
-    }
-
-    /// Lockstep: waits for the valid answer to the state in force (re-announcing it every
-    /// 20 ms for late subscribers) or the lockstep timeout.
+    /// Lockstep: waits for the valid answer to the state in force (polling for the command
+    /// poll, then on the command event, re-announcing the state every 20 ms for late
+    /// subscribers) or the lockstep timeout.
     fn obtain_lockstep(&mut self) -> Result<Option<Command>, PlantError> {
+        let start = monotonic_ns();
         let give_up = Instant::now() + Duration::from_secs_f64(self.runtime.lockstep_timeout_s);
         loop {
-            if self.drain()? {
+            if self.take_commands()? {
                 return Ok(self.latest.map(|(c, _)| c));
             }
             let now = Instant::now();
@@ -412,34 +482,46 @@ impl Plant<'_> {
                 self.stats.missing_commands += 1;
                 return Ok(None);
             }
-            if !self.command_rx.wait(REANNOUNCE.min(give_up - now))? {
+            if monotonic_ns() < start + self.timing.command_poll_ns {
+                std::thread::yield_now();
+            } else if self.before_blocking()? {
+                return Ok(self.latest.map(|(c, _)| c));
+            } else if !self.command_rx.wait(REANNOUNCE.min(give_up - now))? {
                 self.state_tx.refresh();
                 self.state_tx.notify()?;
             }
         }
     }
 
-    /// Real time: sleeps on the command event until `deadline`, taking every valid command;
-    /// then the freshest one, unless none arrived within the failsafe timeout.
-    fn obtain_realtime(&mut self, deadline: Instant) -> Result<Option<Command>, PlantError> {
-        let mut answered_in_time = false;
+    /// Real time: the answer to the state published at `deadline_ns`, polled for the command
+    /// poll and then waited for on the command event until the end of the command window;
+    /// taken as soon as it is in. Without it in the window (counted late), the freshest valid
+    /// command, unless none arrived within the failsafe timeout.
+    fn obtain_in_window(&mut self, deadline_ns: u64) -> Result<Option<Command>, PlantError> {
+        let window_end = deadline_ns + self.timing.command_window_ns;
+        let poll_end = (deadline_ns + self.timing.command_poll_ns).min(window_end);
+        let mut answered = false;
+        self.poller.start();
         loop {
-            answered_in_time |= self.drain()?;
-            let now = Instant::now();
-            if now >= deadline || services::termination_requested() {
-                self.stats.wake_lateness.record(now.saturating_duration_since(deadline).as_nanos() as u64);
+            answered |= self.take_commands()?;
+            let now = monotonic_ns();
+            if answered || now >= window_end || services::termination_requested() {
                 break;
             }
-            self.command_rx.wait(deadline - now)?;
+            if now < poll_end && self.poller.may_poll() {
+                self.poller.pause();
+            } else if self.before_blocking()? {
+                answered = true;
+            } else {
+                self.command_rx.wait(Duration::from_nanos(window_end - now))?;
+            }
+        }
+        if !answered {
+            self.stats.late_commands += 1;
         }
         let timeout = Duration::from_secs_f64(self.runtime.failsafe_timeout_s);
         match self.latest {
-            Some((c, at)) if at.elapsed() <= timeout => {
-                if !answered_in_time {
-                    self.stats.late_commands += 1;
-                }
-                Ok(Some(c))
-            }
+            Some((c, at)) if at.elapsed() <= timeout => Ok(Some(c)),
             _ => {
                 self.stats.missing_commands += 1;
                 Ok(None)
@@ -447,16 +529,41 @@ impl Plant<'_> {
         }
     }
 
-    /// Takes every queued command through the gate; true when one answers the state in force.
-    fn drain(&mut self) -> Result<bool, PlantError> {
-        let mut answered_current = false;
+    /// Real time, between a step's answer and the next state's deadline: waits on the command
+    /// event until CLOCK_MONOTONIC reads `until_ns`, taking the commands that come (judged,
+    /// the freshest valid one held for a step without an answer in its window).
+    fn take_commands_until(&mut self, until_ns: u64) -> Result<(), PlantError> {
+        loop {
+            let now = monotonic_ns();
+            if now >= until_ns || services::termination_requested() {
+                return Ok(());
+            }
+            self.command_rx.wait(Duration::from_nanos(until_ns - now))?;
+            self.take_commands()?;
+        }
+    }
+
+    /// Consumes the command event's notifications, then takes the queue once more (a command
+    /// whose notification was consumed must not be left for a blocking wait to miss); true
+    /// when one answers the state in force. Polling costs no system call: the notifications
+    /// are consumed only here, before a blocking wait, and once a step off the critical path.
+    fn before_blocking(&mut self) -> Result<bool, PlantError> {
         self.command_rx.acknowledge()?;
+        self.take_commands()
+    }
+
+    /// Takes every queued command through the gate; true when one answers the state in force.
+    fn take_commands(&mut self) -> Result<bool, PlantError> {
+        let mut answered_current = false;
         while let Some(c) = self.command_rx.try_receive()? {
             let received = monotonic_ns();
-            let (seq, sent) = self.published;
+            let (seq, sent, deadline) = self.published;
             let Some(accepted) = self.gate.judge(&c, seq, self.answered) else { continue };
             if accepted.answers_state == seq && self.answered < seq {
                 self.record_hops(&accepted, sent, received);
+                if deadline > 0 {
+                    self.stats.state_age.record(accepted.state_received_ns.saturating_sub(deadline));
+                }
             }
             answered_current |= accepted.answers_state == seq;
             self.answered = accepted.answers_state;
@@ -507,9 +614,8 @@ impl Plant<'_> {
         self.applied.0
     }
 
-    /// Fills and publishes the state sample of step `k` from the integrator; returns when it
-    /// was sent.
-    fn publish_state(&mut self, k: u64, integrator: &MultiRate, t: f64, flags: u32) -> Result<Instant, PlantError> {
+    /// Fills the state sample of step `k` from the integrator, for [`Self::send_state`].
+    fn prepare_state(&mut self, k: u64, integrator: &MultiRate, t: f64, flags: u32, deadline_ns: u64) {
         self.fill_sample(integrator.state(), &integrator.applied_force(), t);
         let s = &mut self.sample;
         s.header.sequence = k + 1;
@@ -520,12 +626,21 @@ impl Plant<'_> {
         (s.authority_epoch, s.authority_controller) = (epoch, id);
         s.applied_command_sequence = self.applied.1;
         s.applied_controls = self.applied.0.to_array();
+        (s.deadline_ns, s.period_ns, s.command_window_ns) = match deadline_ns {
+            0 => (0, 0, 0),
+            d => (d, self.timing.period_ns, self.timing.command_window_ns),
+        };
+    }
+
+    /// Publishes the prepared state sample; returns when it was sent (CLOCK_MONOTONIC, ns).
+    fn send_state(&mut self) -> Result<u64, PlantError> {
+        let s = &mut self.sample;
         s.header.sent_ns = monotonic_ns();
-        let sent = Instant::now();
+        let sending = Instant::now();
         self.state_tx.send(s)?;
-        self.sending += sent.elapsed();
-        self.published = (k + 1, s.header.sent_ns);
-        Ok(sent)
+        self.sending += sending.elapsed();
+        self.published = (s.header.sequence, s.header.sent_ns, s.deadline_ns);
+        Ok(s.header.sent_ns)
     }
 
     /// The state's quantities (allocation-free; the load factor and specific force from the
@@ -613,10 +728,10 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         .filter(|(name, _)| **name != "spare")
         .map(|(name, n)| (name.to_string(), n.into()))
         .collect();
-    let [balance, other, waiting, propagation, idle] = r.integrator_times.per_step_us();
+    let [balance, other, waiting, propagation, idle, pickup] = r.integrator_times.per_step_us();
     let integrator_times = serde_json::json!({
         "force_balance": balance, "main_other": other, "main_waiting": waiting,
-        "elastic_propagation": propagation, "elastic_waiting": idle
+        "elastic_propagation": propagation, "elastic_waiting": idle, "elastic_pickup": pickup
     });
     serde_json::json!({
         "mode": match mode { Mode::Lockstep => "lockstep", Mode::Realtime => "realtime" },
@@ -640,7 +755,8 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "plant_to_controller_us": us(s.plant_to_controller.quantiles()),
         "controller_compute_us": us(s.controller_compute.quantiles()),
         "controller_to_plant_us": us(s.controller_to_plant.quantiles()),
-        "step_lateness_us": us(s.step_lateness.quantiles()),
+        "publish_lateness_us": us(s.publish_lateness.quantiles()),
+        "state_age_us": us(s.state_age.quantiles()),
         "wake_lateness_us": us(s.wake_lateness.quantiles()),
         "step_compute_us": us(s.step_compute.quantiles()),
         "integrator_step_us": us(s.integrator_step.quantiles()),
@@ -649,6 +765,12 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "overhead_ratio": s.overhead_ratio(),
         "latency_samples": s.round_trip.len(),
         "omega_h": {"macro": r.omega_h.0, "elastic": r.omega_h.1},
+        "schedule": {
+            "period_s": r.schedule[0], "command_window_s": r.schedule[1],
+            "publish_lead_s": r.schedule[2], "command_poll_s": r.schedule[3]
+        },
+        "poll_back_offs": r.poll_back_offs,
+        "cpu": r.cpu.share(r.wall_time_s),
         "elastic_substeps": r.elastic_substeps,
         "propagator_refreshes": r.propagator_refreshes,
         "integrator_us_per_step": integrator_times,
@@ -707,7 +829,7 @@ pub fn print_summary(r: &PlantReport, mode: Mode) {
         q(&s.publishing)
     );
     if mode == Mode::Realtime {
-        eprintln!("  step lateness: {}", q(&s.step_lateness));
+        eprintln!("  publish lateness: {}; state age at the controller {}", q(&s.publish_lateness), q(&s.state_age));
         eprintln!("  wake lateness: {}; step compute {}", q(&s.wake_lateness), q(&s.step_compute));
     }
 }

@@ -12,6 +12,7 @@ fn histogram() -> Histogram<u64> {
 }
 
 /// A latency histogram with its quantiles.
+#[derive(Clone, Debug)]
 pub struct Latency(Histogram<u64>);
 
 impl Default for Latency {
@@ -52,12 +53,11 @@ pub struct Stats {
     pub steps: u64,
     /// Commands applied (answers to the current state).
     pub commands_applied: u64,
-    /// Real time: the answer to a state arrived after the next deadline.
+    /// Real time: the answer to a state did not arrive within the command window.
     pub late_commands: u64,
     /// No answer at all (lockstep timeout; real time: nothing valid within the failsafe timeout).
     pub missing_commands: u64,
-    /// Real time: the state was published more than a period after its deadline (after the
-    /// next one).
+    /// Real time: the state was published more than half a period after its deadline.
     pub overruns: u64,
     /// Real time: steps that missed their deadline in any way (overrun, late or missing
     /// command), each counted once.
@@ -73,10 +73,14 @@ pub struct Stats {
     /// Command sent → received by the plant.
     pub controller_to_plant: Latency,
     /// Real time: state publication after its deadline.
-    pub step_lateness: Latency,
-    /// Real time: the end of the wait after the deadline (the sleep's overshoot).
+    pub publish_lateness: Latency,
+    /// Real time: how late the sleep before a deadline woke against its target (the deadline
+    /// less the publish lead).
     pub wake_lateness: Latency,
-    /// Integration of one step plus the state sample (deadline to publication, minus the wake).
+    /// Real time: a state's age at the controller, its arrival there after its deadline.
+    pub state_age: Latency,
+    /// The step's work from the command to the next state ready: the controls, the
+    /// integration, the state sample.
     pub step_compute: Latency,
     /// The integrator's macro step alone.
     pub integrator_step: Latency,
@@ -84,8 +88,8 @@ pub struct Stats {
     /// iceoryx2 sends: the controls, the state sample (air data, loads, tip deflections,
     /// modal amplitudes), the log row, the statistics and the status.
     pub step_overhead: Latency,
-    /// The step's iceoryx2 sends (the state, and the status when due), with their wake-up
-    /// notifications.
+    /// The step's iceoryx2 calls: the sends (the state, and the status when due) with their
+    /// wake-up notifications, and the consumption of the command notifications.
     pub publishing: Latency,
 }
 
@@ -119,6 +123,6 @@ impl Stats {
         s.plant_to_controller_ns = self.plant_to_controller.quantiles();
         s.controller_compute_ns = self.controller_compute.quantiles();
         s.controller_to_plant_ns = self.controller_to_plant.quantiles();
-        s.step_lateness_ns = self.step_lateness.quantiles();
+        s.publish_lateness_ns = self.publish_lateness.quantiles();
     }
 }

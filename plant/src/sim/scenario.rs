@@ -492,6 +492,7 @@ impl Scenario {
             reason: e.reason,
         };
         self.plant.validate().map_err(err)?;
+        self.plant.validate_timing(1.0 / self.integrator.coupling_rate_hz).map_err(err)?;
         self.controller.validate().map_err(err)?;
         self.bridge.validate().map_err(err)?;
         if self.setpoint.len() + 1 > schemas::wire::MAX_SETPOINTS {
