@@ -30,6 +30,11 @@
 //! transport's (> 1: faster than UDP), and the CPU time both processes spent per round trip
 //! (polling included: the price of the deadline-aware waiting). The maximum is printed for
 //! information only: on a shared 2-core machine it measures the scheduler, not the transport.
+//! The last column is the hypervisor's steal time during the transport's run, as a share of
+//! the machine's CPU time: on a virtual machine whose host is busy, the polling transport's
+//! tails grow with it (a run with 3–15 % steal gave p99 1–3.6 ms for the deadline-aware
+//! transport against 27–44 µs in runs without), and no waiting strategy inside the machine
+//! removes them.
 //!
 //! Run: `cargo bench -p system-tests --bench latency`; `LATENCY_BENCH_SAMPLES=<N>` sets the
 //! number of recorded round trips per transport (default 5000, ≈ 5 s each).
@@ -583,6 +588,8 @@ struct Outcome {
     elapsed: Duration,
     /// CPU time of both processes per recorded round trip, µs.
     cpu_us: f64,
+    /// The share of the machine's CPU time the hypervisor stole during the transport's run.
+    steal: Option<f64>,
 }
 
 /// CPU time of this process (getrusage, µs resolution) and of the peer (/proc, clock ticks), s.
@@ -602,6 +609,7 @@ fn cpu_seconds(peer: &Peer) -> f64 {
 /// period, as the real-time plant's do.
 fn measure(link: &mut dyn Link, peer: &mut Peer, samples: usize, lead: Duration) -> BenchResult<Outcome> {
     let started = Instant::now();
+    let steal_before = schemas::timing::host_steal_s();
     let mut state = template_state();
     let mut sequence = connect(link, &mut state)?;
     let mut histogram =
@@ -638,7 +646,9 @@ fn measure(link: &mut dyn Link, peer: &mut Peer, samples: usize, lead: Duration)
         }
     }
     let cpu_us = (cpu_seconds(peer) - cpu_at_warm) * 1e6 / histogram.len().max(1) as f64;
-    Ok(Outcome { histogram, lost, elapsed: started.elapsed(), cpu_us })
+    let elapsed = started.elapsed();
+    let steal = schemas::timing::steal_share(steal_before, schemas::timing::host_steal_s(), elapsed.as_secs_f64());
+    Ok(Outcome { histogram, lost, elapsed, cpu_us, steal })
 }
 
 /// Stops the peer (stop message, then reap) and merges its result with the measurement's.
@@ -737,8 +747,8 @@ fn print_table(results: &[(Transport, Outcome)]) {
     let baseline = results.iter().find(|(t, _)| *t == Transport::Udp).map(|(_, o)| &o.histogram);
     println!();
     println!(
-        "{:<24} {:>9} {:>9} {:>9} | {:>22} | {:>10} | {:>9} {:>6} {:>5} {:>6}",
-        "transport", "p50 µs", "p99 µs", "p99.9 µs", "UDP/x  p50  p99 p99.9", "CPU µs/rt", "(max µs)", "n", "lost", "time"
+        "{:<24} {:>9} {:>9} {:>9} | {:>22} | {:>10} | {:>9} {:>6} {:>5} {:>6} {:>6}",
+        "transport", "p50 µs", "p99 µs", "p99.9 µs", "UDP/x  p50  p99 p99.9", "CPU µs/rt", "(max µs)", "n", "lost", "time", "steal"
     );
     for (transport, o) in results {
         let q: Vec<u64> = QUANTILES.iter().map(|(q, _)| o.histogram.value_at_quantile(*q)).collect();
@@ -753,7 +763,7 @@ fn print_table(results: &[(Transport, Outcome)]) {
             None => vec!["    -".into(); 3],
         };
         println!(
-            "{:<24} {:>9.1} {:>9.1} {:>9.1} | {:>22} | {:>10.1} | {:>9.1} {:>6} {:>5} {:>5.1}s",
+            "{:<24} {:>9.1} {:>9.1} {:>9.1} | {:>22} | {:>10.1} | {:>9.1} {:>6} {:>5} {:>5.1}s {:>6}",
             transport.name(),
             us(q[0]),
             us(q[1]),
@@ -763,13 +773,16 @@ fn print_table(results: &[(Transport, Outcome)]) {
             us(o.histogram.max()),
             o.histogram.len(),
             o.lost,
-            o.elapsed.as_secs_f64()
+            o.elapsed.as_secs_f64(),
+            o.steal.map_or("-".into(), |s| format!("{:.2}%", 100.0 * s))
         );
     }
     println!();
     println!("UDP/x: UDP's quantile divided by the transport's (>1 means faster than UDP).");
     println!("CPU µs/rt: CPU time of both processes (sender and echo) per round trip, polling included.");
     println!("max: information only (scheduler noise on a shared machine), never a criterion.");
+    println!("steal: the machine's CPU time the hypervisor gave to others meanwhile (/proc/stat); above");
+    println!("       a fraction of a percent, the tails measure the host, not the transport.");
     println!("n: round trips recorded (fewer than requested if the {TRANSPORT_BUDGET:?} budget ran out).");
 }
 

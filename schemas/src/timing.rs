@@ -372,6 +372,27 @@ pub fn cpu_usage() -> CpuUsage {
     usage
 }
 
+/// Time the hypervisor ran something else while this machine's virtual CPUs wanted to run
+/// ("steal", the eighth figure of /proc/stat's `cpu` line), summed over the CPUs since boot, s;
+/// `None` where the kernel does not report it. On a shared virtual machine it is the part of
+/// a latency tail that nothing inside the machine can remove: read two figures around a
+/// measurement and divide by its wall time and the CPUs ([`steal_share`]).
+pub fn host_steal_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+    let steal: f64 = line.split_whitespace().nth(8)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    Some(steal / ticks)
+}
+
+/// The share of the machine's CPU time stolen by the hypervisor between two [`host_steal_s`]
+/// readings `wall_s` apart (0 to 1; `None` when either reading is missing).
+pub fn steal_share(before: Option<f64>, after: Option<f64>, wall_s: f64) -> Option<f64> {
+    let stolen = after? - before?;
+    (wall_s > 0.0).then(|| (stolen / (wall_s * online_cores() as f64)).clamp(0.0, 1.0))
+}
+
 /// Lateness buckets of 1 µs up to this many; later wakes go to the last bucket.
 const BUCKETS_US: usize = 20_000;
 
@@ -384,6 +405,9 @@ pub struct SleepLoopReport {
     pub misses: u64,
     /// Wake lateness after the deadline, µs: p50, p99, p99.9 (to 1 µs; at most 20 ms).
     pub lateness_us: [f64; 3],
+    /// The share of the machine's CPU time the hypervisor stole while the loop ran
+    /// ([`steal_share`]); `None` where the kernel does not report it.
+    pub steal_share: Option<f64>,
 }
 
 impl SleepLoopReport {
@@ -403,6 +427,7 @@ impl SleepLoopReport {
 pub fn bare_sleep_loop(period: Duration, periods: u64, stop: &AtomicBool) -> SleepLoopReport {
     let mut histogram = vec![0u64; BUCKETS_US + 1];
     let (start, period_ns) = (crate::monotonic_ns(), period.as_nanos() as u64);
+    let steal_before = host_steal_s();
     let mut report = SleepLoopReport::default();
     for k in 1..=periods {
         if stop.load(Ordering::Relaxed) {
@@ -416,6 +441,8 @@ pub fn bare_sleep_loop(period: Duration, periods: u64, stop: &AtomicBool) -> Sle
         histogram[((late / 1000) as usize).min(BUCKETS_US)] += 1;
     }
     report.lateness_us = [0.5, 0.99, 0.999].map(|q| quantile_us(&histogram, report.periods, q));
+    let wall_s = crate::monotonic_ns().saturating_sub(start) as f64 * 1e-9;
+    report.steal_share = steal_share(steal_before, host_steal_s(), wall_s);
     report
 }
 
@@ -450,6 +477,17 @@ mod tests {
         assert_eq!(inside, TIMER_SLACK_NS);
         assert_eq!(policy_inside, libc::SCHED_OTHER);
         assert_eq!(slack(), before, "another thread's slack changed");
+    }
+
+    #[test]
+    fn steal_is_read_from_the_kernel_and_shared_over_the_cpus() {
+        let now = host_steal_s().expect("Linux reports steal time in /proc/stat");
+        assert!(now >= 0.0);
+        let cpus = online_cores() as f64;
+        let share = steal_share(Some(2.0), Some(2.0 + 0.5 * cpus), 10.0).unwrap();
+        assert!((share - 0.05).abs() < 1e-12, "{share}");
+        assert_eq!(steal_share(None, Some(1.0), 1.0), None);
+        assert_eq!(steal_share(Some(1.0), Some(2.0), 0.0), None);
     }
 
     #[test]

@@ -374,12 +374,13 @@ fn report(
     if let Some(h) = floor {
         let _ = writeln!(
             t,
-            "host floor     a bare sleep loop beside the flight missed {} of {} periods (ratio {:.4}); wake lateness p50 {} µs, p99 {} µs",
+            "host floor     a bare sleep loop beside the flight missed {} of {} periods (ratio {:.4}); wake lateness p50 {} µs, p99 {} µs{}",
             h.misses,
             h.periods,
             h.miss_ratio(),
             h.lateness_us[0],
-            h.lateness_us[1]
+            h.lateness_us[1],
+            h.steal_share.map_or(String::new(), |s| format!("; hypervisor steal {:.2} % of CPU time", 100.0 * s))
         );
     }
     let _ = writeln!(
@@ -432,7 +433,8 @@ fn report(
     let host_floor = floor.map(|h| {
         serde_json::json!({
             "periods": h.periods, "misses": h.misses, "miss_ratio": h.miss_ratio(),
-            "lateness_us": {"p50": h.lateness_us[0], "p99": h.lateness_us[1], "p999": h.lateness_us[2]}
+            "lateness_us": {"p50": h.lateness_us[0], "p99": h.lateness_us[1], "p999": h.lateness_us[2]},
+            "steal_share": h.steal_share
         })
     });
     let combined = serde_json::json!({
