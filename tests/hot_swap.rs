@@ -74,6 +74,14 @@ fn swapping_baseline_ocm_baseline_mid_manoeuvre_leaves_no_gap_and_no_elevator_tr
     println!(
         "handovers: controller {id1} (ocm) at t = {t1:.3} s, controller {id2} (baseline) at t = {t2:.3} s"
     );
+    // gtm fly saw two handovers, no failure, and printed the swap command.
+    assert!(stderr.contains(&format!("gtm swap --prefix {p}")), "{stderr}");
+    let supervision = &json(&dir.join("fly_summary.json"))["supervision"];
+    println!("supervision: {supervision}");
+    assert_eq!(supervision["episodes"].as_array().map(Vec::len), Some(0), "{supervision}");
+    let handovers = supervision["handovers"].as_array().expect("handovers");
+    assert_eq!(handovers.len(), 1, "gtm fly's own controller handed over once: {supervision}");
+    assert_eq!(number(&handovers[0], &["holder", "controller"]), id1 as f64);
     let plant = json(&dir.join("plant_summary.json"));
     assert_eq!(number(&plant, &["authority_changes"]), 2.0);
     assert_eq!(number(&plant, &["authority", "controller"]), id2 as f64);

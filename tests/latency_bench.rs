@@ -49,7 +49,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use iceoryx2::prelude::{CallbackProgression, Node};
+use iceoryx2::prelude::Node;
 use schemas::monotonic_ns;
 use schemas::services::{self, Ipc, Receiver, Sender};
 use schemas::wire::{plant_flags, Command, PlantState, SampleHeader};
@@ -674,26 +674,9 @@ fn run_ice(transport: Transport, prefix: &str, samples: usize) -> BenchResult<Ou
     let _ = schemas::timing::pin_to_cores(&cores);
     let result = finish(&mut link, peer, measured);
     drop(link);
-    remove_domain(prefix);
+    // The bench's own domain: its prefix carries this process's id, and both sides are gone.
+    let _ = services::remove_domain(prefix);
     result
-}
-
-/// Removes what is left of the bench's own domain once both sides are gone: the resources of a
-/// peer that had to be killed, then the per-domain node counter segment iceoryx2 keeps in
-/// /dev/shm (persistent by design; removed only when no node of the domain remains, which holds
-/// since the prefix carries this process's id and both of its processes are gone).
-fn remove_domain(prefix: &str) {
-    let _ = services::remove_dead_nodes(prefix);
-    let Ok(config) = services::domain_config(prefix) else { return };
-    let mut nodes = 0;
-    let listed = Node::<Ipc>::list(&config, |_| {
-        nodes += 1;
-        CallbackProgression::Continue
-    });
-    if listed.is_ok() && nodes == 0 {
-        // SAFETY: no process uses the domain any more (see above).
-        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&config) };
-    }
 }
 
 fn run_udp(samples: usize) -> BenchResult<Outcome> {

@@ -119,6 +119,29 @@ pub fn remove_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
     Ok(removed)
 }
 
+/// Removes what is left of domain `prefix` once its processes are gone: the resources of its
+/// dead nodes (processes that were killed), then, when no node of the domain remains, the
+/// per-domain management segment iceoryx2 keeps in /dev/shm (persistent by design, so that a
+/// domain's processes can come and go). Returns whether the domain is gone. Call it only for
+/// a domain of one's own, when none of its processes can start again.
+pub fn remove_domain(prefix: &str) -> Result<bool, IpcError> {
+    remove_dead_nodes(prefix)?;
+    let config = domain_config(prefix)?;
+    let mut nodes = 0;
+    Node::<Ipc>::list(&config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ipc_error(format!("node list of domain '{prefix}'"), e))?;
+    if nodes > 0 {
+        return Ok(false);
+    }
+    // SAFETY: no node of the domain remains, and its owner starts none again (see above).
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&config) }
+        .map_err(|e| ipc_error(format!("management segment of domain '{prefix}'"), e))?;
+    Ok(true)
+}
+
 /// Whether SIGINT or SIGTERM was received since the process's first node was created (read
 /// from iceoryx2's handler, which every node installs; latched, since reading resets it).
 pub fn termination_requested() -> bool {

@@ -9,7 +9,8 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use plant::cli::compare::{run_compare, CompareArgs};
 use plant::cli::flight::FlightArgs;
-use plant::cli::fly::{run_fly, FlyArgs};
+use plant::cli::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
+use plant::cli::supervise::{Policy, RestartPolicy};
 use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use plant::cli::modes::{run_modes, ModesArgs};
 use plant::cli::report::run_report;
@@ -151,6 +152,18 @@ enum Command {
         /// `[bridge] gcs` when absent, 127.0.0.1:14550 by default).
         #[arg(long, value_name = "IP:PORT")]
         gcs: Option<String>,
+        /// When the controller (or the bridge) exits, crashes, is killed or hangs: restart it
+        /// (`always`, up to --max-restarts times, backing off; `once`), or fly on in FAILSAFE
+        /// (`never`: exit code 3 when the flight ends so). See docs/runtime.md §9.
+        #[arg(long, default_value = "always", value_parser = RestartPolicy::parse)]
+        controller_restart: RestartPolicy,
+        /// Restarts per process under `--controller-restart always`.
+        #[arg(long, default_value_t = 5)]
+        max_restarts: u32,
+        /// Seconds the plant may be in FAILSAFE while the controller is alive (hung) before it
+        /// is killed and the restart policy applies.
+        #[arg(long, default_value_t = 0.5, value_name = "SECONDS")]
+        hang_grace: f64,
     },
     /// Pack the plant as an FMI 2.0 co-simulation FMU (modelDescription.xml, the gtm_fmu
     /// shared library, the notional GTM data set).
@@ -225,6 +238,7 @@ enum Format {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let mut success = ExitCode::SUCCESS;
     let result = match cli.command {
         Command::Modes { model, format, count, plot } => run_modes(&ModesArgs {
             data: model.data,
@@ -250,16 +264,39 @@ fn main() -> ExitCode {
         Command::Compare { scenarios, out, laws, no_plots, no_margins, prefix } => {
             run_compare(&CompareArgs { scenarios, out, laws, plots: !no_plots, margins: !no_margins, prefix })
         }
-        Command::Fly { scenario, n, out, lockstep, prefix, no_plots, rt_priority, law, no_bridge, gcs } => {
+        Command::Fly {
+            scenario,
+            n,
+            out,
+            lockstep,
+            prefix,
+            no_plots,
+            rt_priority,
+            law,
+            no_bridge,
+            gcs,
+            controller_restart,
+            max_restarts,
+            hang_grace,
+        } => {
             let bridge = (!no_bridge).then_some(gcs);
-            run_fly(&FlyArgs { scenario, n, out, lockstep, prefix, plots: !no_plots, rt_priority, law, bridge })
+            Policy::new(controller_restart, max_restarts, hang_grace)
+                .and_then(|policy| {
+                    run_fly(&FlyArgs { scenario, n, out, lockstep, prefix, plots: !no_plots, rt_priority, law, bridge, policy })
+                })
+                .map(|flown| {
+                if flown.ended_in_failsafe {
+                    success = ExitCode::from(FLOWN_IN_FAILSAFE);
+                }
+                flown.text
+            })
         }
     };
     match result {
         Ok(text) => match std::io::stdout().lock().write_all(text.as_bytes()) {
             // A closed pipe (`gtm modes | head`) is the reader's choice, not a failure.
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+            Ok(()) => success,
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => success,
             Err(e) => {
                 eprintln!("gtm: error: cannot write the output: {e}");
                 ExitCode::FAILURE

@@ -14,6 +14,7 @@ use std::process::Command as Process;
 use schemas::config::Law;
 
 use super::fly::{read_json, read_log, run_fly, sibling, FlyArgs};
+use super::supervise::{Policy, RestartPolicy};
 use super::CliError;
 use crate::plot::{curve_panels, Curve, CurvePanel};
 
@@ -88,6 +89,8 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
                 rt_priority: None,
                 law: Some(law),
                 bridge: None,
+                // A law that fails is the finding: flown on in FAILSAFE, not restarted.
+                policy: Policy { restart: RestartPolicy::Never, ..Policy::default() },
             };
             let failure = run_fly(&fly).err().map(|e| e.to_string());
             runs.push(collect(&name, law, &out, failure));

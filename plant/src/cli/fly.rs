@@ -6,12 +6,13 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, ExitStatus};
+use std::process::Command as Process;
 use std::time::{Duration, Instant};
 
 use schemas::services;
 use schemas::wire::SampleHeader;
 
+use super::supervise::{self, Policy, Recipe, Role, Supervision, Supervisor};
 use super::CliError;
 use crate::process::load_flight;
 use crate::sim::{self, Log};
@@ -38,7 +39,23 @@ pub struct FlyArgs {
     /// Start the MAVLink bridge, with this ground station address instead of the scenario's
     /// `[bridge] gcs` when given; no bridge when `None`.
     pub bridge: Option<Option<String>>,
+    /// What to do when the controller or the bridge fails (docs/runtime.md §9).
+    pub policy: Policy,
 }
+
+/// A flight that reached its end.
+#[derive(Clone, Debug)]
+pub struct Flown {
+    /// The summary, as printed.
+    pub text: String,
+    /// No controller had authority at the end: the plant flew its last step on the failsafe
+    /// hold (a controller was lost and not restarted). `gtm fly` then exits with
+    /// [`FLOWN_IN_FAILSAFE`].
+    pub ended_in_failsafe: bool,
+}
+
+/// The exit code of a `gtm fly` whose flight ended in FAILSAFE.
+pub const FLOWN_IN_FAILSAFE: u8 = 3;
 
 fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
     CliError::Output { path: what.to_string(), reason: reason.to_string() }
@@ -63,20 +80,22 @@ pub(crate) fn sibling(name: &str) -> Result<PathBuf, CliError> {
 /// The MAVLink bridge's process name.
 const BRIDGE: &str = "gtm-bridge";
 
-/// Children, killed and reaped if the supervisor returns early.
-struct Children(Vec<(&'static str, Child)>);
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        for (_, c) in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
+/// A copy of `p`'s program and arguments (a generation's command line is built anew for
+/// each start).
+fn clone_command(p: &Process) -> Process {
+    let mut copy = Process::new(p.get_program());
+    copy.args(p.get_args());
+    copy
 }
 
-/// Flies the scenario; returns the printed summary.
-pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
+/// The `gtm swap` command line that changes the law of the flight in domain `prefix`.
+fn swap_command(prefix: &str, scenario: Option<&Path>) -> String {
+    let scenario = scenario.map_or(String::new(), |s| format!(" --scenario {}", s.display()));
+    format!("gtm swap --prefix {prefix} --law <baseline|mrac|ocm>{scenario}")
+}
+
+/// Flies the scenario under the supervisor; returns the printed summary and how it ended.
+pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     let (scenario, source, base) = load_flight(args.scenario.as_deref(), args.n).map_err(CliError::Sim)?;
     let prepared = sim::prepare(scenario, &source, &base).map_err(CliError::Sim)?;
     let plant_exe = sibling("gtm-plant")?;
@@ -95,7 +114,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
     let mode = if args.lockstep { "lockstep" } else { "realtime" };
     let common = |exe: &Path| {
         let mut p = Process::new(exe);
-        p.arg("--prefix").arg(&prefix).arg("--out").arg(&args.out).arg("--quiet");
+        p.arg("--prefix").arg(&prefix).arg("--quiet");
         if let Some(s) = &args.scenario {
             p.arg("--scenario").arg(s);
         }
@@ -107,15 +126,12 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
         }
         p
     };
-    let started = Instant::now();
-    let mut children = Children(Vec::new());
     let mut controller = with_order(common(&controller_exe));
-    controller.args(["--reference-wait", "10"]);
     if let Some(law) = args.law {
         controller.args(["--law", law.name()]);
     }
     let mut plant = with_order(common(&plant_exe));
-    plant.args(["--mode", mode]);
+    plant.args(["--mode", mode]).arg("--out").arg(&args.out);
     if let (Some(p), false) = (args.rt_priority, args.lockstep) {
         // One priority for both: with two cores the controller shares one with the plant's
         // elastic thread, which polls (yielding) for its job as the controller computes it;
@@ -125,42 +141,71 @@ pub fn run_fly(args: &FlyArgs) -> Result<String, CliError> {
         plant.arg("--rt-priority").arg(&p);
         controller.arg("--rt-priority").arg(&p);
     }
-    let controller = controller.spawn();
-    children
-        .0
-        .push(("gtm-controller", controller.map_err(|e| fail(&controller_exe.display().to_string(), e))?));
+    // Outputs an earlier flight left must not pass for this one's.
+    for name in ["controller_summary.json", "bridge_summary.json", "plant_summary.json"] {
+        let _ = std::fs::remove_file(args.out.join(name));
+    }
+    let out = args.out.clone();
+    let controller_recipe: Recipe = Box::new(move |generation| {
+        let dir = supervise::controller_out(&out, generation);
+        let mut p = clone_command(&controller);
+        p.arg("--out").arg(&dir);
+        if generation > 1 {
+            std::fs::create_dir_all(&dir).map_err(|e| fail(&dir.display().to_string(), e))?;
+            let _ = std::fs::remove_file(dir.join("controller_summary.json"));
+            // The profile is in the reference service's history already.
+            p.args(["--reference-wait", "2"]);
+        } else {
+            p.args(["--reference-wait", "10"]);
+        }
+        Ok(p)
+    });
+    let mut processes: Vec<(Role, Recipe)> = vec![(Role::Controller, controller_recipe)];
     if let Some(gcs) = &args.bridge {
-        let bridge_exe = sibling(BRIDGE)?;
-        // A summary left by an earlier flight must not pass for this one's.
-        let _ = std::fs::remove_file(args.out.join("bridge_summary.json"));
-        let mut bridge = common(&bridge_exe);
+        let mut bridge = common(&sibling(BRIDGE)?);
+        bridge.arg("--out").arg(&args.out);
         if let Some(address) = gcs {
             bridge.arg("--gcs").arg(address);
         }
-        let bridge = bridge.spawn().map_err(|e| fail(&bridge_exe.display().to_string(), e))?;
-        children.0.push((BRIDGE, bridge));
+        processes.push((Role::Bridge, Box::new(move |_| Ok(clone_command(&bridge)))));
     }
-    let plant = plant.spawn();
-    children.0.push(("gtm-plant", plant.map_err(|e| fail(&plant_exe.display().to_string(), e))?));
+    processes.push((Role::Plant, Box::new(move |_| Ok(clone_command(&plant)))));
+    let started = Instant::now();
+    let supervisor = Supervisor::start(processes, args.policy)?;
     eprintln!(
-        "gtm fly: {} ({mode}, {:.0} s) in iceoryx2 domain '{prefix}'",
-        prepared.scenario.name, prepared.scenario.duration_s
+        "gtm fly: {} ({mode}, {:.0} s) in iceoryx2 domain '{prefix}'; controller restart: {}",
+        prepared.scenario.name,
+        prepared.scenario.duration_s,
+        args.policy.restart.name()
     );
+    eprintln!("gtm fly: to change the law in flight: {}", swap_command(&prefix, args.scenario.as_deref()));
     let floor = (!args.lockstep).then(|| HostFloor::start(prepared.scenario.integrator.coupling_rate_hz, args.rt_priority));
-    let statuses = supervise(&mut children, &reference, &status, prepared.scenario.duration_s);
+    let seen = supervisor.run(&reference, &status, prepared.scenario.duration_s);
     let floor = floor.map(HostFloor::stop);
-    let statuses = statuses?;
+    drop((reference, status, node));
+    // Every process the flight started is gone: what is left of the domain in /dev/shm goes
+    // too (a node still alive in it, a `gtm swap` of the user's, keeps it).
+    let _ = services::remove_domain(&prefix);
+    let seen = seen?;
     let wall = started.elapsed().as_secs_f64();
-    for ((name, _), code) in children.0.iter().zip(&statuses) {
-        if *name == BRIDGE && !code.success() {
-            // The ground station's view is lost, not the flight.
-            eprintln!("gtm fly: warning: {BRIDGE} exited with {code}; the flight went on without it");
-        } else if !code.success() {
-            return Err(fail(name, format!("exited with {code}")));
-        }
+    if let Some(code) = seen.bridge_failed {
+        // The ground station's view is lost, not the flight.
+        eprintln!("gtm fly: warning: {BRIDGE} ended with {}; the flight went on without it", supervise::describe(&code));
     }
-    children.0.clear();
-    report(args, mode, &prefix, wall, floor.as_ref())
+    let plant_ok = seen.plant_exit.is_some_and(|e| e.success());
+    if !plant_ok {
+        let exit = seen.plant_exit.map_or("an unknown status".into(), |e| supervise::describe(&e));
+        let kept = write_crash_summary(args, mode, &prefix, &seen)?;
+        return Err(fail(
+            "gtm-plant",
+            format!(
+                "ended with {exit} at t = {:.1} s (its last status); the flight is over. Kept in {}: {kept}",
+                seen.last_sim_time_s,
+                args.out.display()
+            ),
+        ));
+    }
+    report(args, mode, &prefix, wall, floor.as_ref(), &seen)
 }
 
 /// The host's own floor: a bare sleep loop at the plant's rate (and priority), in a thread of
@@ -190,70 +235,57 @@ impl HostFloor {
     }
 }
 
-/// Waits for the children, refreshing the reference publisher (a late subscriber gets the
-/// profile from the history) and printing progress from the plant's status. When one child
-/// fails, the others are stopped with SIGTERM.
-fn supervise(
-    children: &mut Children,
-    reference: &services::Sender<schemas::wire::ReferenceProfile>,
-    status: &services::Receiver<schemas::wire::PlantStatus>,
-    duration_s: f64,
-) -> Result<Vec<ExitStatus>, CliError> {
-    let mut done: Vec<Option<ExitStatus>> = vec![None; children.0.len()];
-    let mut next_report = duration_s / 10.0;
-    let mut stopping: Option<Instant> = None;
-    while done.iter().any(Option::is_none) {
-        reference.refresh();
-        status.refresh();
-        while let Ok(Some(s)) = status.try_receive() {
-            if s.header.sim_time_s >= next_report {
-                eprint!("\r  t = {:5.1} s of {duration_s:.0} s", s.header.sim_time_s);
-                next_report += duration_s / 10.0;
-            }
-        }
-        for (k, (name, child)) in children.0.iter_mut().enumerate() {
-            if done[k].is_none() {
-                done[k] = child.try_wait().map_err(|e| fail(name, e))?;
-            }
-        }
-        // A failed bridge loses the ground station's view, not the flight.
-        let failed = children
-            .0
-            .iter()
-            .zip(&done)
-            .any(|((name, _), s)| *name != BRIDGE && s.is_some_and(|s| !s.success()));
-        let plant_done = done.last().is_some_and(Option::is_some);
-        if (failed || plant_done || services::termination_requested()) && stopping.is_none() {
-            stopping = Some(Instant::now());
-            if failed {
-                terminate(children, &done, |_| true);
-            } else if plant_done {
-                // The bridge serves the ground station until the flight is over.
-                terminate(children, &done, |name| name == BRIDGE);
-            }
-        }
-        if stopping.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
-            terminate(children, &done, |_| true);
-        }
-        std::thread::sleep(Duration::from_millis(10));
+/// The law, structure and tracking lines from controller summary `c` of `generation`.
+fn controller_lines(t: &mut String, c: &serde_json::Value, generation: u32, out: &Path) {
+    if generation > 1 {
+        let dir = supervise::controller_out(out, generation);
+        let _ = writeln!(t, "controller     generation {generation} (restarted; its files in {})", dir.display());
     }
-    eprintln!();
-    Ok(done.into_iter().flatten().collect())
+    let rms = |k: usize| c["tracking"]["rms_error"][k].as_f64().unwrap_or(f64::NAN);
+    let peak = |k: usize| c["tracking"]["peak_error"][k].as_f64().unwrap_or(f64::NAN);
+    let metric = |k: &str| c["metrics"][k].as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(
+        t,
+        "law            {}: against its reference model, pitch ISE {:.3e} rad² s (peak {:.3}°), bank ISE {:.3e} rad² s; ‖Θ‖ {:.3}",
+        c["law"].as_str().unwrap_or("?"),
+        metric("pitch_ise"),
+        metric("pitch_peak_error").to_degrees(),
+        metric("bank_ise"),
+        metric("parameter_norm_final")
+    );
+    let _ = writeln!(
+        t,
+        "structure      wing-root moment peak {:.3} MN m, RMS change {:.3} MN m; modal amplitude RMS {:.4}, modal rate RMS {:.4} 1/s",
+        metric("wing_root_moment_peak_nm") / 1e6,
+        metric("wing_root_moment_rms_nm") / 1e6,
+        metric("modal_amplitude_rms"),
+        metric("modal_rate_rms")
+    );
+    let _ = writeln!(t, "tracking       RMS (peak) error against the reference");
+    let _ = writeln!(t, "  pitch        {:.3}° ({:.3}°)", rms(0).to_degrees(), peak(0).to_degrees());
+    let _ = writeln!(t, "  bank         {:.3}° ({:.3}°)", rms(1).to_degrees(), peak(1).to_degrees());
+    let _ = writeln!(
+        t,
+        "    shaped     {:.3}° ({:.3}°) against the law's shaped bank command",
+        rms(4).to_degrees(),
+        peak(4).to_degrees()
+    );
+    let _ = writeln!(t, "  airspeed     {:.3} m/s ({:.3} m/s)", rms(2), peak(2));
+    let _ = writeln!(t, "  altitude     {:.2} m ({:.2} m)", rms(3), peak(3));
 }
 
-/// Sends SIGTERM to the children still running whose name `which` selects.
-fn terminate(children: &Children, done: &[Option<ExitStatus>], which: impl Fn(&str) -> bool) {
-    for ((name, child), d) in children.0.iter().zip(done) {
-        if d.is_none() && which(name) {
-            // SAFETY: sending SIGTERM to a child we spawned and have not reaped yet.
-            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-        }
-    }
+/// The newest controller summary of the flight: of the last generation that wrote one, with
+/// that generation.
+fn latest_controller(out: &Path, generations: u32) -> Option<(u32, serde_json::Value)> {
+    (1..=generations.max(1)).rev().find_map(|g| {
+        let path = supervise::controller_out(out, g).join("controller_summary.json");
+        path.is_file().then(|| read_json(&path).ok()).flatten().map(|c| (g, c))
+    })
 }
 
 /// A process's CPU share from its summary's `cpu`: "0.93 (gtm-plant 0.61, gtm-elastic 0.32)".
 fn cpu_share(cpu: &serde_json::Value) -> String {
-    let share = cpu["share"].as_f64().unwrap_or(f64::NAN);
+    let Some(share) = cpu["share"].as_f64() else { return "-".into() };
     let threads: Vec<String> = cpu["threads"]
         .as_object()
         .map(|m| {
@@ -287,14 +319,14 @@ fn report(
     prefix: &str,
     wall: f64,
     floor: Option<&schemas::timing::SleepLoopReport>,
-) -> Result<String, CliError> {
+    seen: &Supervision,
+) -> Result<Flown, CliError> {
     let plant = read_json(&args.out.join("plant_summary.json"))?;
-    let controller = read_json(&args.out.join("controller_summary.json"))?;
+    let latest = latest_controller(&args.out, seen.generations.0);
+    let controller = latest.as_ref().map_or(serde_json::Value::Null, |(_, c)| c.clone());
     let f = |v: &serde_json::Value, path: &[&str]| {
         path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or(f64::NAN)
     };
-    let rms = |k: usize| controller["tracking"]["rms_error"][k].as_f64().unwrap_or(f64::NAN);
-    let peak = |k: usize| controller["tracking"]["peak_error"][k].as_f64().unwrap_or(f64::NAN);
     let mut t = String::new();
     let _ = writeln!(t, "closed-loop flight ({mode}) in domain '{prefix}'");
     let _ = writeln!(
@@ -304,35 +336,12 @@ fn report(
         f(&plant, &["wall_time_s"]),
         f(&plant, &["real_time_factor"])
     );
-    let metric = |k: &str| controller["metrics"][k].as_f64().unwrap_or(f64::NAN);
-    let _ = writeln!(
-        t,
-        "law            {}: against its reference model, pitch ISE {:.3e} rad² s (peak {:.3}°), bank ISE {:.3e} rad² s; ‖Θ‖ {:.3}",
-        controller["law"].as_str().unwrap_or("?"),
-        metric("pitch_ise"),
-        metric("pitch_peak_error").to_degrees(),
-        metric("bank_ise"),
-        metric("parameter_norm_final")
-    );
-    let _ = writeln!(
-        t,
-        "structure      wing-root moment peak {:.3} MN m, RMS change {:.3} MN m; modal amplitude RMS {:.4}, modal rate RMS {:.4} 1/s",
-        metric("wing_root_moment_peak_nm") / 1e6,
-        metric("wing_root_moment_rms_nm") / 1e6,
-        metric("modal_amplitude_rms"),
-        metric("modal_rate_rms")
-    );
-    let _ = writeln!(t, "tracking       RMS (peak) error against the reference");
-    let _ = writeln!(t, "  pitch        {:.3}° ({:.3}°)", rms(0).to_degrees(), peak(0).to_degrees());
-    let _ = writeln!(t, "  bank         {:.3}° ({:.3}°)", rms(1).to_degrees(), peak(1).to_degrees());
-    let _ = writeln!(
-        t,
-        "    shaped     {:.3}° ({:.3}°) against the law's shaped bank command",
-        rms(4).to_degrees(),
-        peak(4).to_degrees()
-    );
-    let _ = writeln!(t, "  airspeed     {:.3} m/s ({:.3} m/s)", rms(2), peak(2));
-    let _ = writeln!(t, "  altitude     {:.2} m ({:.2} m)", rms(3), peak(3));
+    match &latest {
+        Some((generation, c)) => controller_lines(&mut t, c, *generation, &args.out),
+        None => {
+            let _ = writeln!(t, "law            no controller summary: the controller was lost and not restarted");
+        }
+    }
     let q = |name: &str| {
         format!(
             "p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
@@ -355,6 +364,8 @@ fn report(
         f(&plant, &["deadline_miss_ratio"]),
         f(&plant, &["failsafe_episodes"])
     );
+    let supervision = supervision_json(args, seen, &plant);
+    episode_lines(&mut t, &supervision);
     if mode == "realtime" {
         let _ = writeln!(
             t,
@@ -363,13 +374,15 @@ fn report(
             f(&plant, &["schedule", "command_window_s"]) * 1e6,
             q("publish_lateness_us")
         );
-        let _ = writeln!(
-            t,
-            "  state age    at the controller, after the deadline: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
-            f(&controller, &["state_age_us", "p50"]),
-            f(&controller, &["state_age_us", "p99"]),
-            f(&controller, &["state_age_us", "p999"])
-        );
+        if latest.is_some() {
+            let _ = writeln!(
+                t,
+                "  state age    at the controller, after the deadline: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
+                f(&controller, &["state_age_us", "p50"]),
+                f(&controller, &["state_age_us", "p99"]),
+                f(&controller, &["state_age_us", "p999"])
+            );
+        }
     }
     if let Some(h) = floor {
         let _ = writeln!(
@@ -439,20 +452,167 @@ fn report(
     });
     let combined = serde_json::json!({
         "mode": mode, "prefix": prefix, "plant": plant, "controller": controller, "bridge": bridge,
-        "host_floor": host_floor
+        "host_floor": host_floor, "supervision": supervision
     });
-    let path = args.out.join("fly_summary.json");
-    let text = serde_json::to_string_pretty(&combined).unwrap_or_default() + "\n";
-    std::fs::write(&path, text).map_err(|e| fail(&path.display().to_string(), e))?;
-    let mut files = vec!["log.csv", "controller.csv", "fly_summary.json"];
+    write_json(&args.out.join("fly_summary.json"), &combined)?;
+    let mut files = vec!["log.csv".to_string()];
+    let controller_csv = latest.as_ref().map(|(g, _)| supervise::controller_out(&args.out, *g).join("controller.csv"));
+    if let Some(path) = &controller_csv {
+        files.push(path.strip_prefix(&args.out).unwrap_or(path).display().to_string());
+    }
+    files.push("fly_summary.json".into());
     if args.plots {
         crate::plot::time_histories(
             &read_log(&args.out.join("log.csv"))?,
             &args.out.join("time_histories.svg"),
         )?;
-        crate::plot::tracking(&read_log(&args.out.join("controller.csv"))?, &args.out.join("tracking.svg"))?;
-        files.extend(["time_histories.svg", "tracking.svg"]);
+        files.push("time_histories.svg".into());
+        if let Some(path) = &controller_csv {
+            crate::plot::tracking(&read_log(path)?, &args.out.join("tracking.svg"))?;
+            files.push("tracking.svg".into());
+        }
     }
     let _ = writeln!(t, "wrote          {} in {}", files.join(", "), args.out.display());
-    Ok(t)
+    let ended_in_failsafe = plant["ended_in_failsafe"].as_bool().unwrap_or(false);
+    if ended_in_failsafe {
+        let _ = writeln!(t, "ended          in FAILSAFE: no controller had authority at the end (exit code {FLOWN_IN_FAILSAFE})");
+    }
+    Ok(Flown { text: t, ended_in_failsafe })
+}
+
+fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(value).unwrap_or_default() + "\n";
+    std::fs::write(path, text).map_err(|e| fail(&path.display().to_string(), e))
+}
+
+/// The supervision's record as JSON (`fly_summary.json`'s `supervision`): the policy, each
+/// episode with the plant's FAILSAFE interval that followed it (from `plant`'s summary, when
+/// there is one), the handovers and the restarts.
+fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: &serde_json::Value) -> serde_json::Value {
+    let empty = Vec::new();
+    let intervals = plant["failsafe"].as_array().unwrap_or(&empty);
+    let mut used = 0;
+    let episodes: Vec<serde_json::Value> = seen
+        .episodes
+        .iter()
+        .map(|e| {
+            // The first FAILSAFE interval not over before the episode (a controller's).
+            let failsafe = (e.role == Role::Controller)
+                .then(|| {
+                    let k = intervals[used.min(intervals.len())..].iter().position(|i| {
+                        i["end_s"].as_f64().is_none_or(|end| end >= e.sim_time_s - 0.2)
+                    })?;
+                    used += k + 1;
+                    Some(intervals[used - 1].clone())
+                })
+                .flatten();
+            serde_json::json!({
+                "process": e.role.name(), "what": e.what, "pid": e.pid, "generation": e.generation,
+                "wall_s": e.wall_s, "sim_time_s": e.sim_time_s, "failsafe": failsafe,
+                "restart": e.restart.as_ref().map(|r| serde_json::json!({
+                    "wall_s": r.wall_s, "sim_time_s": r.sim_time_s, "generation": r.generation, "pid": r.pid
+                })),
+                "not_restarted": e.not_restarted,
+            })
+        })
+        .collect();
+    let handovers: Vec<serde_json::Value> = seen
+        .handovers
+        .iter()
+        .map(|h| serde_json::json!({
+            "pid": h.pid, "wall_s": h.wall_s, "sim_time_s": h.sim_time_s,
+            "holder": h.holder.map(|(id, epoch)| serde_json::json!({"controller": id, "epoch": epoch})),
+        }))
+        .collect();
+    serde_json::json!({
+        "policy": args.policy.restart.name(),
+        "max_restarts": args.policy.max_restarts,
+        "hang_grace_s": args.policy.hang_grace.as_secs_f64(),
+        "restarts": {"controller": seen.generations.0.saturating_sub(1), "bridge": seen.generations.1.saturating_sub(1)},
+        "episodes": episodes,
+        "handovers": handovers,
+        "ended_in_failsafe": plant["ended_in_failsafe"],
+    })
+}
+
+/// One line per episode and handover of `supervision` ([`supervision_json`]).
+fn episode_lines(t: &mut String, supervision: &serde_json::Value) {
+    let empty = Vec::new();
+    let episodes = supervision["episodes"].as_array().unwrap_or(&empty);
+    let handovers = supervision["handovers"].as_array().unwrap_or(&empty);
+    if episodes.is_empty() && handovers.is_empty() {
+        return;
+    }
+    let _ = writeln!(t, "episodes       {} (restart policy {})", episodes.len(), supervision["policy"].as_str().unwrap_or("?"));
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    for e in episodes {
+        let mut line = format!(
+            "  t = {:.2} s (wall {:.2} s): {}",
+            num(&e["sim_time_s"]),
+            num(&e["wall_s"]),
+            e["what"].as_str().unwrap_or("?")
+        );
+        let fs = &e["failsafe"];
+        if fs.is_object() {
+            match fs["end_s"].as_f64() {
+                Some(end) => line += &format!("; FAILSAFE {:.3} s ({:.3}–{end:.3} s)", end - num(&fs["start_s"]), num(&fs["start_s"])),
+                None => line += &format!("; FAILSAFE from {:.3} s to the end", num(&fs["start_s"])),
+            }
+        }
+        if let Some(r) = e["restart"].as_object() {
+            line += &format!(
+                "; restarted at wall {:.2} s as generation {} (pid {})",
+                num(&r["wall_s"]),
+                r["generation"],
+                r["pid"]
+            );
+        }
+        if let Some(why) = e["not_restarted"].as_str() {
+            line += &format!("; not restarted ({why})");
+        }
+        if let Some(h) = fs["holder"].as_object() {
+            line += &format!("; then controller {} held authority (epoch {})", h["controller"], h["epoch"]);
+        }
+        let _ = writeln!(t, "{line}");
+    }
+    for h in handovers {
+        let holder = h["holder"].as_object().map_or("another controller".to_string(), |x| {
+            format!("controller {} (epoch {})", x["controller"], x["epoch"])
+        });
+        let _ = writeln!(
+            t,
+            "  t = {:.2} s (wall {:.2} s): controller {} handed over to {holder} (a swap; no failure)",
+            num(&h["sim_time_s"]),
+            num(&h["wall_s"]),
+            h["pid"]
+        );
+    }
+}
+
+/// The plant failed: `fly_summary.json` with what there is (the supervision, and the other
+/// processes' summaries, which they write when stopped), for the error message's list.
+fn write_crash_summary(args: &FlyArgs, mode: &str, prefix: &str, seen: &Supervision) -> Result<String, CliError> {
+    let optional = |path: PathBuf| path.is_file().then(|| read_json(&path).ok()).flatten();
+    let plant = optional(args.out.join("plant_summary.json"));
+    let latest = latest_controller(&args.out, seen.generations.0);
+    let combined = serde_json::json!({
+        "mode": mode, "prefix": prefix, "plant": plant,
+        "controller": latest.as_ref().map(|(_, c)| c),
+        "bridge": optional(args.out.join("bridge_summary.json")),
+        "supervision": supervision_json(args, seen, plant.as_ref().unwrap_or(&serde_json::Value::Null)),
+        "plant_failed": true,
+    });
+    write_json(&args.out.join("fly_summary.json"), &combined)?;
+    let mut kept: Vec<String> = ["log.csv", "plant_summary.json", "bridge_summary.json"]
+        .iter()
+        .filter(|name| args.out.join(name).is_file())
+        .map(|name| name.to_string())
+        .collect();
+    if let Some((g, _)) = &latest {
+        let dir = supervise::controller_out(&args.out, *g);
+        let shown = |name: &str| dir.join(name).strip_prefix(&args.out).map(|p| p.display().to_string()).unwrap_or_default();
+        kept.extend([shown("controller.csv"), shown("controller_summary.json")]);
+    }
+    kept.push("fly_summary.json".into());
+    Ok(kept.join(", "))
 }

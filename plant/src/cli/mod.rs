@@ -11,6 +11,7 @@ pub mod npy;
 pub mod plant_process;
 pub mod report;
 pub mod sim;
+pub mod supervise;
 pub mod swap;
 pub mod trim;
 pub mod zip;

@@ -64,12 +64,17 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
             eprintln!("gtm-plant: {e}; running at normal priority");
         }
     }
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).map_err(|e| PlantError::Output(format!("{}: {e}", out.display())))?;
+    }
+    let log = args.out.as_ref().map(|out| out.join("log.csv"));
     let report = process::run(&PlantRun {
         prepared: &prepared,
         prefix: &args.prefix,
         mode: args.mode,
         duration_s,
         verbose: !args.quiet,
+        log: log.as_deref(),
     })?;
     if !args.quiet {
         process::print_summary(&report, args.mode);
@@ -85,9 +90,6 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
 
 fn write_outputs(out: &std::path::Path, report: &process::PlantReport, mode: Mode) -> Result<(), PlantError> {
     let fail = |e: std::io::Error, p: &std::path::Path| PlantError::Output(format!("{}: {e}", p.display()));
-    std::fs::create_dir_all(out).map_err(|e| fail(e, out))?;
-    let log = out.join("log.csv");
-    std::fs::write(&log, report.log.to_csv()).map_err(|e| fail(e, &log))?;
     let summary = out.join("plant_summary.json");
     let text = serde_json::to_string_pretty(&process::summary_json(report, mode)).unwrap_or_default();
     std::fs::write(&summary, text + "\n").map_err(|e| fail(e, &summary))

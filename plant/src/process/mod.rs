@@ -15,6 +15,7 @@
 //! the last valid one) and flags FAILSAFE until a valid command arrives.
 
 pub mod gate;
+pub mod log_stream;
 pub mod stats;
 
 use std::fmt;
@@ -147,11 +148,11 @@ pub struct PlantReport {
     pub wall_time_s: f64,
     /// Stopped by SIGINT/SIGTERM before the end.
     pub interrupted: bool,
+    /// The last step was flown on the failsafe hold: no controller had authority at the end.
+    pub ended_in_failsafe: bool,
     /// The state stopped being finite at this time, s: the flight diverged (the log and the
     /// counters cover it up to there).
     pub diverged_at_s: Option<f64>,
-    /// The decimated log (same columns as `gtm sim`).
-    pub log: sim::Log,
     /// ω·h of the stiffest mode at the macro and elastic step.
     pub omega_h: (f64, f64),
     /// Elastic sub-steps in use.
@@ -180,6 +181,8 @@ pub struct PlantRun<'a> {
     pub duration_s: f64,
     /// Print progress and the summary.
     pub verbose: bool,
+    /// Write the log here as the flight goes (docs/formats.md); none when `None`.
+    pub log: Option<&'a Path>,
 }
 
 /// The real-time schedule of a flight, ns (docs/runtime.md §3).
@@ -267,7 +270,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         command_rx: services::command_receiver(&node, true)?,
         status_tx: services::plant_status_sender(&node)?,
         gate: CommandGate::new(ranges),
-        stats: Stats::default(),
+        stats: Stats { failsafe_log: Vec::with_capacity(stats::FAILSAFE_LOG), ..Stats::default() },
         projection,
         sample: Box::default(),
         status: Box::default(),
@@ -337,7 +340,12 @@ impl Plant<'_> {
         let log_every = ((options.coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
         let status_every = ((options.coupling_rate_hz / self.runtime.status_rate_hz).round() as u64).max(1);
         let columns = sim::log_columns(model);
-        let mut rows = Vec::with_capacity(columns.len() * (steps / log_every + 2) as usize);
+        let chunk_rows = (log_stream::LogStream::CHUNK_S * p.scenario.output.log_rate_hz).ceil() as usize + 1;
+        let mut log = match run.log {
+            Some(path) => Some(log_stream::LogStream::create(path, &columns, chunk_rows).map_err(PlantError::Output)?),
+            None => None,
+        };
+        let chunk_len = columns.len() * chunk_rows;
         let mut interrupted = false;
         let mut diverged_at_s = None;
         let timing = self.timing;
@@ -372,8 +380,11 @@ impl Plant<'_> {
             let computing = Instant::now();
             self.sending = Duration::ZERO;
             let u = self.apply(command, t);
-            if k % log_every == 0 {
-                push_log_row(&mut rows, &self.sample, &u);
+            if let (Some(log), 0) = (&mut log, k % log_every) {
+                push_log_row(log.rows(), &self.sample, &u);
+                if log.rows().len() >= chunk_len {
+                    log.hand_over();
+                }
             }
             let integrating = Instant::now();
             integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
@@ -429,8 +440,8 @@ impl Plant<'_> {
             let overhead = (prepared + sent_at.elapsed()).saturating_sub(integrated + self.sending);
             self.stats.step_overhead.record(overhead.as_nanos() as u64);
         }
-        if steps > 0 && k == steps {
-            push_log_row(&mut rows, &self.sample, &self.applied.0);
+        if let (Some(log), true) = (&mut log, steps > 0 && k == steps) {
+            push_log_row(log.rows(), &self.sample, &self.applied.0);
         }
         if interrupted || diverged_at_s.is_some() {
             // Tell the controllers the flight is over.
@@ -438,6 +449,9 @@ impl Plant<'_> {
             self.sample.header.sequence += 1;
             self.sample.header.sent_ns = monotonic_ns();
             self.state_tx.send(&self.sample)?;
+        }
+        if let Some(log) = log {
+            log.finish().map_err(PlantError::Output)?;
         }
         let wall = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         self.publish_status(k as f64 * period, true)?;
@@ -451,11 +465,8 @@ impl Plant<'_> {
             sim_time_s: k as f64 * period,
             wall_time_s: wall,
             interrupted,
+            ended_in_failsafe: self.failsafe,
             diverged_at_s,
-            log: sim::Log {
-                columns: columns.clone(),
-                rows: rows.chunks(columns.len()).map(<[f64]>::to_vec).collect(),
-            },
             omega_h: (omega_macro, omega_elastic),
             elastic_substeps: integrator.elastic_substeps(),
             propagator_refreshes: integrator.propagator_refreshes(),
@@ -469,10 +480,17 @@ impl Plant<'_> {
 
     /// Lockstep: waits for the valid answer to the state in force (polling for the command
     /// poll, then on the command event, re-announcing the state every 20 ms for late
-    /// subscribers) or the lockstep timeout.
+    /// subscribers) or the lockstep timeout. In FAILSAFE (a step went unanswered for the whole
+    /// timeout: the controller is gone) it waits one period per step only, so that a flight
+    /// without a controller goes on at real-time pace until one claims authority.
     fn obtain_lockstep(&mut self) -> Result<Option<Command>, PlantError> {
         let start = monotonic_ns();
-        let give_up = Instant::now() + Duration::from_secs_f64(self.runtime.lockstep_timeout_s);
+        let wait = if self.failsafe {
+            Duration::from_nanos(self.timing.period_ns)
+        } else {
+            Duration::from_secs_f64(self.runtime.lockstep_timeout_s)
+        };
+        let give_up = Instant::now() + wait;
         loop {
             if self.take_commands()? {
                 return Ok(self.latest.map(|(c, _)| c));
@@ -586,6 +604,9 @@ impl Plant<'_> {
     fn apply(&mut self, command: Option<Command>, t: f64) -> Controls {
         let base = match command {
             Some(c) => {
+                if self.failsafe {
+                    self.stats.failsafe_left(t, self.gate.authority());
+                }
                 self.failsafe = false;
                 self.last_valid = Controls::from_array(c.controls);
                 self.stats.commands_applied += 1;
@@ -595,7 +616,7 @@ impl Plant<'_> {
             None => {
                 if !self.failsafe {
                     self.failsafe = true;
-                    self.stats.failsafe_episodes += 1;
+                    self.stats.failsafe_entered(t);
                 }
                 self.applied.1 = 0;
                 match self.runtime.failsafe_hold {
@@ -748,6 +769,13 @@ pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
         "deadline_misses": s.deadline_misses,
         "deadline_miss_ratio": s.deadline_miss_ratio(),
         "failsafe_episodes": s.failsafe_episodes,
+        "failsafe": s.failsafe_log.iter().map(|f| serde_json::json!({
+            "start_s": f.start_s,
+            "end_s": f.end_s,
+            "duration_s": f.end_s.map(|e| e - f.start_s),
+            "holder": f.holder.map(|(epoch, id)| serde_json::json!({"epoch": epoch, "controller": id})),
+        })).collect::<Vec<_>>(),
+        "ended_in_failsafe": r.ended_in_failsafe,
         "authority_changes": r.gate.authority_changes,
         "authority": r.gate.authority().map(|(epoch, id)| serde_json::json!({"epoch": epoch, "controller": id})),
         "rejected": rejected,

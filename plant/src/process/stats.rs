@@ -46,6 +46,39 @@ impl Latency {
     }
 }
 
+/// FAILSAFE episodes kept with their times; later ones are counted only.
+pub const FAILSAFE_LOG: usize = 64;
+
+/// One FAILSAFE episode as the plant flew it: from the first step on the failsafe hold to the
+/// first step on a command again, and whose command that was.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FailsafeInterval {
+    /// Simulated time of the first step on the failsafe hold, s.
+    pub start_s: f64,
+    /// Simulated time of the first step on a command again, s; `None` while it lasts (at the
+    /// end of the flight: it ended in FAILSAFE).
+    pub end_s: Option<f64>,
+    /// The authority that ended it: (epoch, controller id).
+    pub holder: Option<(u32, u32)>,
+}
+
+impl Stats {
+    /// Counts a FAILSAFE episode entered at `t`, s, and keeps it while the log has room.
+    pub fn failsafe_entered(&mut self, t: f64) {
+        self.failsafe_episodes += 1;
+        if self.failsafe_log.len() < FAILSAFE_LOG.min(self.failsafe_log.capacity()) {
+            self.failsafe_log.push(FailsafeInterval { start_s: t, end_s: None, holder: None });
+        }
+    }
+
+    /// Ends the episode in force at `t`, s, under `holder`'s command.
+    pub fn failsafe_left(&mut self, t: f64, holder: Option<(u32, u32)>) {
+        if let Some(last) = self.failsafe_log.last_mut().filter(|l| l.end_s.is_none()) {
+            (last.end_s, last.holder) = (Some(t), holder);
+        }
+    }
+}
+
 /// Everything the plant counts.
 #[derive(Default)]
 pub struct Stats {
@@ -64,6 +97,9 @@ pub struct Stats {
     pub deadline_misses: u64,
     /// FAILSAFE episodes.
     pub failsafe_episodes: u64,
+    /// The first [`FAILSAFE_LOG`] of them, in order (capacity reserved at start: no
+    /// allocation in the loop).
+    pub failsafe_log: Vec<FailsafeInterval>,
     /// State published → its answer received.
     pub round_trip: Latency,
     /// State published → received by the controller.
