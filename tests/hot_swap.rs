@@ -6,12 +6,10 @@
 //! Bounds are loose where the host's scheduling enters (this 2-core VM stalls for tens of ms);
 //! every measured figure is printed.
 
-use std::path::Path;
 use std::time::{Duration, Instant};
 
-use schemas::services;
-use schemas::wire::{plant_flags, PlantState};
-use system_tests::{exclusive, json, number, prefix, scenario, scratch_dir, Proc};
+use schemas::wire::plant_flags;
+use system_tests::{csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch};
 
 /// A real-time scenario of `duration` s: trim, then a 15° bank held from 3 s; every step logged.
 fn bank_hold(duration: f64, extra: &str) -> String {
@@ -19,25 +17,6 @@ fn bank_hold(duration: f64, extra: &str) -> String {
         "name = \"bank hold\"\nduration_s = {duration}\n[model]\nn = 5\n[output]\nlog_rate_hz = 1000.0\n\
          plots = false\n{extra}\n[[setpoint]]\ntime_s = 1.0\nramp_s = 2.0\nphi_rad = 0.2618\n"
     )
-}
-
-/// The columns `names` of a CSV file.
-fn columns(path: &Path, names: &[&str]) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(path).expect("log");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let index: Vec<usize> = names
-        .iter()
-        .map(|n| header.iter().position(|h| h == n).unwrap_or_else(|| panic!("no column {n}")))
-        .collect();
-    let mut out = vec![Vec::new(); names.len()];
-    for line in lines {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().expect("number")).collect();
-        for (k, &i) in index.iter().enumerate() {
-            out[k].push(v[i]);
-        }
-    }
-    out
 }
 
 /// "controller N holds authority (epoch E) from t = X s" in a `gtm swap` output: (N, X).
@@ -89,7 +68,7 @@ fn swapping_baseline_ocm_baseline_mid_manoeuvre_leaves_no_gap_and_no_elevator_tr
     assert_eq!(json(&out1.join("controller_summary.json"))["ending"], "LostAuthority");
     // No gap: a row for every step, 1 ms apart.
     let [time, elevator] =
-        <[Vec<f64>; 2]>::try_from(columns(&dir.join("log.csv"), &["time_s", "elevator_rad"])).unwrap();
+        <[Vec<f64>; 2]>::try_from(csv_columns(&dir.join("log.csv"), &["time_s", "elevator_rad"])).unwrap();
     assert_eq!(time.len(), 14_001);
     assert!(time.windows(2).all(|w| ((w[1] - w[0]) - 1e-3).abs() < 1e-9), "a gap in the state sequence");
     for t_h in [t1, t2] {
@@ -105,36 +84,6 @@ fn swapping_baseline_ocm_baseline_mid_manoeuvre_leaves_no_gap_and_no_elevator_tr
             "elevator moved {:.3}° after the swap at {t_h} s",
             transient.to_degrees()
         );
-    }
-}
-
-/// Watches the plant's state samples in domain `p` from the test process.
-struct Watch {
-    states: services::Receiver<PlantState>,
-    _node: iceoryx2::prelude::Node<services::Ipc>,
-}
-
-impl Watch {
-    fn new(p: &str, name: &str) -> Self {
-        let node = services::node(p, name).expect("node");
-        let states = services::plant_state_receiver(&node, false).expect("state receiver");
-        Self { states, _node: node }
-    }
-
-    /// The newest state within `wait`.
-    fn newest(&self, wait: Duration) -> Option<PlantState> {
-        let give_up = Instant::now() + wait;
-        loop {
-            let mut newest = None;
-            while let Ok(Some(s)) = self.states.try_receive() {
-                newest = Some(s);
-            }
-            if newest.is_some() || Instant::now() > give_up {
-                return newest;
-            }
-            std::thread::sleep(Duration::from_micros(500));
-            self.states.refresh();
-        }
     }
 }
 
@@ -195,7 +144,7 @@ fn a_killed_controller_brings_failsafe_within_the_timeout_and_a_fresh_one_takes_
     let (status, stderr) = plant.finish(Duration::from_secs(30));
     assert!(status.success(), "gtm-plant: {status}: {stderr}");
     // The trim hold kept the aircraft within 2° of its trim pitch.
-    let [theta] = <[Vec<f64>; 1]>::try_from(columns(&dir.join("log.csv"), &["theta_rad"])).unwrap();
+    let [theta] = <[Vec<f64>; 1]>::try_from(csv_columns(&dir.join("log.csv"), &["theta_rad"])).unwrap();
     let worst = theta.iter().map(|t| (t - theta[0]).abs()).fold(0.0, f64::max);
     println!("largest pitch excursion from trim: {:.3}°", worst.to_degrees());
     assert!(worst < 2f64.to_radians());

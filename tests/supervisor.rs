@@ -10,8 +10,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use schemas::services;
-use schemas::wire::{plant_flags, PlantState};
-use system_tests::{exclusive, json, number, prefix, scenario, scratch_dir, Proc};
+use system_tests::{csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch};
 
 /// A flight of `duration` s: trim, then a 15° bank held from 3 s; every step logged; no plots.
 fn bank_hold(duration: f64, extra: &str) -> String {
@@ -53,60 +52,6 @@ fn signal(pid: i32, signal: i32) {
     assert_eq!(unsafe { libc::kill(pid, signal) }, 0, "kill {pid}");
 }
 
-/// Watches the plant's state samples in domain `p` from the test process.
-struct Watch {
-    states: services::Receiver<PlantState>,
-    _node: iceoryx2::prelude::Node<services::Ipc>,
-}
-
-impl Watch {
-    fn new(p: &str) -> Self {
-        let node = services::node(p, "supervisor-watch").expect("node");
-        let states = services::plant_state_receiver(&node, false).expect("state receiver");
-        Self { states, _node: node }
-    }
-
-    /// The newest state within `wait`.
-    fn newest(&self, wait: Duration) -> Option<PlantState> {
-        let give_up = Instant::now() + wait;
-        loop {
-            self.states.refresh();
-            let mut newest = None;
-            while let Ok(Some(s)) = self.states.try_receive() {
-                newest = Some(s);
-            }
-            if newest.is_some() || Instant::now() > give_up {
-                return newest;
-            }
-            std::thread::sleep(Duration::from_micros(500));
-        }
-    }
-
-    /// Waits (up to 60 s) for the flight to reach `t` s of simulated time; returns that state.
-    fn until(&self, t: f64) -> PlantState {
-        let give_up = Instant::now() + Duration::from_secs(60);
-        loop {
-            if let Some(s) = self.newest(Duration::from_millis(100)).filter(|s| s.header.sim_time_s >= t) {
-                return s;
-            }
-            assert!(Instant::now() < give_up, "the flight did not reach t = {t} s");
-        }
-    }
-
-    /// How long until a controller other than `old` holds authority without FAILSAFE.
-    fn new_holder(&self, old: u32, within: Duration) -> Option<(Duration, PlantState)> {
-        let since = Instant::now();
-        while since.elapsed() < within {
-            if let Some(s) = self.newest(Duration::from_millis(50)) {
-                if s.authority_controller != old && s.authority_controller != 0 && s.flags & plant_flags::FAILSAFE == 0 {
-                    return Some((since.elapsed(), s));
-                }
-            }
-        }
-        None
-    }
-}
-
 /// A `gtm fly` of scenario `text` in its own domain and directory.
 struct Flight {
     fly: Proc,
@@ -131,23 +76,8 @@ impl Flight {
     }
 }
 
-/// The log's `time_s` column, and the columns `names`.
 fn log_columns(dir: &Path, names: &[&str]) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(dir.join("log.csv")).expect("log.csv");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let index: Vec<usize> = names
-        .iter()
-        .map(|n| header.iter().position(|h| h == n).unwrap_or_else(|| panic!("no column {n}")))
-        .collect();
-    let mut out = vec![Vec::new(); names.len()];
-    for line in lines {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().expect("number")).collect();
-        for (k, &i) in index.iter().enumerate() {
-            out[k].push(v[i]);
-        }
-    }
-    out
+    csv_columns(&dir.join("log.csv"), names)
 }
 
 /// Every step logged, 1 ms apart, `duration` s in all.
@@ -201,7 +131,7 @@ fn supervision(dir: &Path) -> serde_json::Value {
 fn kill_controller(test: &str, duration: f64, kill_at: f64, extra: &str, args: &[&str]) -> (PathBuf, serde_json::Value) {
     let _one_at_a_time = exclusive();
     let flight = Flight::start(test, &bank_hold(duration, extra), &[&["--no-bridge"][..], args].concat());
-    let watch = Watch::new(&flight.prefix);
+    let watch = Watch::new(&flight.prefix, "supervisor-watch");
     let before = watch.until(kill_at);
     let pid = pid_of("gtm-controller", &flight.prefix);
     assert_eq!(before.authority_controller, pid as u32, "the controller's id is its pid");
@@ -277,7 +207,7 @@ fn a_killed_controller_in_lockstep_waits_out_the_lockstep_timeout_and_the_flight
 fn a_stopped_controller_is_found_hung_killed_after_the_grace_and_restarted() {
     let _one_at_a_time = exclusive();
     let flight = Flight::start("sup_stop", &bank_hold(12.0, ""), &["--no-bridge", "--hang-grace", "0.5"]);
-    let watch = Watch::new(&flight.prefix);
+    let watch = Watch::new(&flight.prefix, "supervisor-watch");
     watch.until(4.0);
     let pid = pid_of("gtm-controller", &flight.prefix);
     signal(pid, libc::SIGSTOP);
@@ -304,7 +234,7 @@ fn a_stopped_controller_is_found_hung_killed_after_the_grace_and_restarted() {
 fn without_restarts_the_flight_finishes_in_failsafe_with_exit_code_3() {
     let _one_at_a_time = exclusive();
     let flight = Flight::start("sup_never", &bank_hold(10.0, ""), &["--no-bridge", "--controller-restart", "never"]);
-    let watch = Watch::new(&flight.prefix);
+    let watch = Watch::new(&flight.prefix, "supervisor-watch");
     let before = watch.until(4.0);
     signal(pid_of("gtm-controller", &flight.prefix), libc::SIGKILL);
     drop(watch);
@@ -337,7 +267,7 @@ fn a_killed_bridge_is_restarted_and_the_ground_station_sees_heartbeats_again() {
     let client_started = Instant::now();
     std::thread::sleep(Duration::from_millis(500));
     let flight = Flight::start("sup_bridge", &bank_hold(12.0, ""), &["--gcs", &format!("127.0.0.1:{port}")]);
-    let watch = Watch::new(&flight.prefix);
+    let watch = Watch::new(&flight.prefix, "supervisor-watch");
     watch.until(4.0);
     let bridge = pid_of("gtm-bridge", &flight.prefix);
     signal(bridge, libc::SIGKILL);
@@ -369,7 +299,7 @@ fn a_killed_bridge_is_restarted_and_the_ground_station_sees_heartbeats_again() {
 fn a_killed_plant_ends_the_flight_with_an_error_and_keeps_the_log() {
     let _one_at_a_time = exclusive();
     let flight = Flight::start("sup_plant", &bank_hold(12.0, ""), &[]);
-    let watch = Watch::new(&flight.prefix);
+    let watch = Watch::new(&flight.prefix, "supervisor-watch");
     let before = watch.until(4.0);
     signal(pid_of("gtm-plant", &flight.prefix), libc::SIGKILL);
     drop(watch);
@@ -387,4 +317,24 @@ fn a_killed_plant_ends_the_flight_with_an_error_and_keeps_the_log() {
     assert_eq!(fly["supervision"]["episodes"][0]["process"], "gtm-plant");
     assert!(dir.join("controller_summary.json").is_file(), "the controller's summary is kept");
     assert_domain_gone(&prefix);
+}
+
+#[test]
+fn killing_gtm_fly_itself_stops_every_process_of_its_flight() {
+    let _one_at_a_time = exclusive();
+    let flight = Flight::start("sup_self", &bank_hold(30.0, ""), &[]);
+    let watch = Watch::new(&flight.prefix, "supervisor-watch");
+    watch.until(2.0);
+    drop(watch);
+    let running = ["gtm-plant", "gtm-controller", "gtm-bridge"].map(|exe| pids_of(exe, &flight.prefix).len());
+    assert_eq!(running, [1, 1, 1], "the flight's processes");
+    flight.fly.signal(libc::SIGKILL);
+    let killed = Instant::now();
+    let left = || ["gtm-plant", "gtm-controller", "gtm-bridge"].iter().map(|exe| pids_of(exe, &flight.prefix).len()).sum::<usize>();
+    while left() > 0 && killed.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    println!("sup_self: the flight's processes were gone {:.2} s after gtm fly was killed", killed.elapsed().as_secs_f64());
+    assert_eq!(left(), 0, "processes of the flight still running after gtm fly was killed");
+    let _ = services::remove_domain(&flight.prefix);
 }

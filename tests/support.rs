@@ -5,6 +5,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use schemas::services;
+use schemas::wire::{plant_flags, PlantState};
+
 /// The directory the workspace's binaries are built in (target/<profile>/), the parent of the
 /// running test or bench executable's `deps/`.
 pub fn profile_dir() -> PathBuf {
@@ -120,4 +123,78 @@ pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
 pub fn bare_loop(periods: u32) -> schemas::timing::SleepLoopReport {
     let never = std::sync::atomic::AtomicBool::new(false);
     schemas::timing::bare_sleep_loop(Duration::from_millis(1), u64::from(periods), &never)
+}
+
+/// The columns `names` of a CSV file.
+pub fn csv_columns(path: &Path, names: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).expect("log");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let index: Vec<usize> = names
+        .iter()
+        .map(|n| header.iter().position(|h| h == n).unwrap_or_else(|| panic!("no column {n}")))
+        .collect();
+    let mut out = vec![Vec::new(); names.len()];
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().expect("number")).collect();
+        for (k, &i) in index.iter().enumerate() {
+            out[k].push(v[i]);
+        }
+    }
+    out
+}
+
+/// Watches the plant's state samples in domain `p` from the test process.
+pub struct Watch {
+    states: services::Receiver<PlantState>,
+    _node: iceoryx2::prelude::Node<services::Ipc>,
+}
+
+impl Watch {
+    /// A watcher in domain `p`, its node named `name`.
+    pub fn new(p: &str, name: &str) -> Self {
+        let node = services::node(p, name).expect("node");
+        let states = services::plant_state_receiver(&node, false).expect("state receiver");
+        Self { states, _node: node }
+    }
+
+    /// The newest state within `wait`.
+    pub fn newest(&self, wait: Duration) -> Option<PlantState> {
+        let give_up = Instant::now() + wait;
+        loop {
+            self.states.refresh();
+            let mut newest = None;
+            while let Ok(Some(s)) = self.states.try_receive() {
+                newest = Some(s);
+            }
+            if newest.is_some() || Instant::now() > give_up {
+                return newest;
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+
+    /// Waits (up to 60 s) for the flight to reach `t` s of simulated time; returns that state.
+    pub fn until(&self, t: f64) -> PlantState {
+        let give_up = Instant::now() + Duration::from_secs(60);
+        loop {
+            if let Some(s) = self.newest(Duration::from_millis(100)).filter(|s| s.header.sim_time_s >= t) {
+                return s;
+            }
+            assert!(Instant::now() < give_up, "the flight did not reach t = {t} s");
+        }
+    }
+
+    /// How long until a controller other than `old` holds authority without FAILSAFE.
+    pub fn new_holder(&self, old: u32, within: Duration) -> Option<(Duration, PlantState)> {
+        let since = Instant::now();
+        while since.elapsed() < within {
+            if let Some(s) = self.newest(Duration::from_millis(50)) {
+                if s.authority_controller != old && s.authority_controller != 0 && s.flags & plant_flags::FAILSAFE == 0 {
+                    return Some((since.elapsed(), s));
+                }
+            }
+        }
+        None
+    }
 }

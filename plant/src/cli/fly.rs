@@ -187,6 +187,9 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     // too (a node still alive in it, a `gtm swap` of the user's, keeps it).
     let _ = services::remove_domain(&prefix);
     let seen = seen?;
+    if let Some(why) = &seen.startup_failure {
+        return Err(fail("gtm fly", format!("{why} (see its message above)")));
+    }
     let wall = started.elapsed().as_secs_f64();
     if let Some(code) = seen.bridge_failed {
         // The ground station's view is lost, not the flight.
@@ -409,7 +412,7 @@ fn report(
     );
     let _ = writeln!(
         t,
-        "authority      {} change(s) of controller (swaps); holder at the end: controller {} (epoch {})",
+        "authority      {} change(s) of controller (swaps and restarts); holder at the end: controller {} (epoch {})",
         f(&plant, &["authority_changes"]),
         plant["authority"]["controller"],
         plant["authority"]["epoch"]

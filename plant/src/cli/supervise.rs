@@ -16,6 +16,9 @@
 //!   epoch and starts bumpless from the plant's last applied command.
 //! - The plant ending ends the flight: normally, the bridge is stopped and the controllers see
 //!   the last state; with an error or a signal, every child is stopped and the flight fails.
+//! - The first controller failing before the plant has flown a step is a setup error (the
+//!   scenario, the law's design): every child is stopped and the flight fails; a restart
+//!   would only repeat it.
 
 use std::path::PathBuf;
 use std::process::{Child, Command as Process, ExitStatus};
@@ -226,6 +229,8 @@ pub struct Supervision {
     pub bridge_failed: Option<ExitStatus>,
     /// Simulated time at the plant's last status, s.
     pub last_sim_time_s: f64,
+    /// The first controller failed before the plant flew a step: the flight is stopped.
+    pub startup_failure: Option<String>,
 }
 
 /// The supervisor: its children, the policy, and the plant's status as last seen.
@@ -273,8 +278,21 @@ fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
     CliError::Output { path: what.to_string(), reason: reason.to_string() }
 }
 
+/// Starts generation `generation` of `role`. The child gets SIGTERM should `gtm fly` itself
+/// die (killed outright, it cannot stop them): no flight goes on unsupervised.
 fn spawn(role: Role, recipe: &Recipe, generation: u32) -> Result<Child, CliError> {
-    recipe(generation)?.spawn().map_err(|e| fail(role.name(), format!("cannot start: {e}")))
+    use std::os::unix::process::CommandExt;
+    let mut command = recipe(generation)?;
+    // SAFETY: prctl is async-signal-safe and touches only the child's own attributes.
+    unsafe {
+        command.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    command.spawn().map_err(|e| fail(role.name(), format!("cannot start: {e}")))
 }
 
 fn signal(child: &Child, signal: i32) {
@@ -337,6 +355,9 @@ impl Supervisor {
             }
             self.reap()?;
             let plant_over = self.member(Role::Plant).is_none_or(|m| m.child.is_none());
+            if self.seen.startup_failure.is_some() && stopping.is_none() {
+                stopping = Some(Instant::now());
+            }
             if (plant_over || services::termination_requested()) && stopping.is_none() {
                 stopping = Some(Instant::now());
                 self.stop_all(plant_over);
@@ -423,6 +444,14 @@ impl Supervisor {
                 // It saw the flight's end, or lost authority to another controller (gtm swap)
                 // and left: no failure either way; the plant's next status tells which.
                 self.left.push(Handover { pid, wall_s: wall, sim_time_s: sim, holder: None });
+                continue;
+            }
+            if m.role == Role::Controller && m.generation == 1 && self.status.is_none() {
+                // The flight never started: a setup error (the scenario, the design), which
+                // a restart would only repeat.
+                let why = format!("{} {pid} ended with {} before the flight started", m.role.name(), describe(&exit));
+                self.seen.startup_failure = Some(why);
+                self.stop_all(false);
                 continue;
             }
             let episode = match m.killed_in.take() {
