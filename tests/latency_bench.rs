@@ -836,4 +836,5 @@ fn closed_loop_lockstep() {
         println!("\nclosed loop: gtm-plant failed");
     }
     let _ = std::fs::remove_dir_all(&out);
+    let _ = services::remove_domain(&prefix);
 }

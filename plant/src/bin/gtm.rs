@@ -155,7 +155,7 @@ enum Command {
         /// When the controller (or the bridge) exits, crashes, is killed or hangs: restart it
         /// (`always`, up to --max-restarts times, backing off; `once`), or fly on in FAILSAFE
         /// (`never`: exit code 3 when the flight ends so). See docs/runtime.md §9.
-        #[arg(long, default_value = "always", value_parser = RestartPolicy::parse)]
+        #[arg(long, default_value = "always", value_name = "POLICY", value_parser = RestartPolicy::parse)]
         controller_restart: RestartPolicy,
         /// Restarts per process under `--controller-restart always`.
         #[arg(long, default_value_t = 5)]
