@@ -305,10 +305,19 @@ impl Supervisor {
     /// Starts the processes in the order given (a controller before the plant, so that it
     /// is ready for the first state) and supervises them by `policy`.
     pub fn start(processes: Vec<(Role, Recipe)>, policy: Policy) -> Result<Self, CliError> {
-        let mut members = Vec::with_capacity(processes.len());
+        // Built first: should a later process not start, dropping it stops the earlier ones.
+        let mut supervisor = Self {
+            members: Vec::with_capacity(processes.len()),
+            policy,
+            started: Instant::now(),
+            status: None,
+            failsafe_since: None,
+            left: Vec::new(),
+            seen: Supervision::default(),
+        };
         for (role, recipe) in processes {
             let child = spawn(role, &recipe, 1)?;
-            members.push(Member {
+            supervisor.members.push(Member {
                 role,
                 recipe,
                 child: Some(child),
@@ -321,20 +330,12 @@ impl Supervisor {
                 exit: None,
             });
         }
-        Ok(Self {
-            members,
-            policy,
-            started: Instant::now(),
-            status: None,
-            failsafe_since: None,
-            left: Vec::new(),
-            seen: Supervision::default(),
-        })
+        Ok(supervisor)
     }
 
     /// Supervises until every process has ended, refreshing the reference publisher (a late
     /// subscriber gets the profile from the history) and printing progress from the plant's
-    /// status. Errors only when a process cannot be waited for or restarted.
+    /// status. Errors only when a process cannot be waited for (what runs is then killed).
     pub fn run(
         mut self,
         reference: &services::Sender<ReferenceProfile>,
@@ -364,7 +365,7 @@ impl Supervisor {
             }
             if stopping.is_none() {
                 self.watch_failsafe();
-                self.restart_due()?;
+                self.restart_due();
             }
             if stopping.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
                 for m in &self.members {
@@ -385,7 +386,7 @@ impl Supervisor {
         self.seen.bridge_failed =
             self.member(Role::Bridge).and_then(|m| m.exit).filter(|e| !e.success());
         self.seen.last_sim_time_s = self.sim_time();
-        Ok(self.seen)
+        Ok(std::mem::take(&mut self.seen))
     }
 
     fn member(&self, role: Role) -> Option<&Member> {
@@ -558,8 +559,9 @@ impl Supervisor {
         }
     }
 
-    /// Starts the restarts that are due.
-    fn restart_due(&mut self) -> Result<(), CliError> {
+    /// Starts the restarts that are due. One that cannot start (its executable gone) is
+    /// the end of that process's restarts, not of the flight.
+    fn restart_due(&mut self) {
         let (wall, sim) = (self.wall(), self.sim_time());
         for m in &mut self.members {
             let Some((at, episode)) = m.restart_at else { continue };
@@ -567,14 +569,21 @@ impl Supervisor {
                 continue;
             }
             let generation = m.generation + 1;
-            let child = spawn(m.role, &m.recipe, generation)?;
+            let child = match spawn(m.role, &m.recipe, generation) {
+                Ok(child) => child,
+                Err(e) => {
+                    eprintln!("\rgtm fly: {} not restarted: {e}", m.role.name());
+                    (m.restart_at, m.gave_up) = (None, true);
+                    self.seen.episodes[episode].not_restarted = Some(e.to_string());
+                    continue;
+                }
+            };
             let pid = child.id();
             eprintln!("\rgtm fly: {} restarted (generation {generation}, pid {pid})", m.role.name());
             (m.child, m.generation, m.started, m.claimed, m.restart_at, m.exit) =
                 (Some(child), generation, Instant::now(), false, None, None);
             self.seen.episodes[episode].restart = Some(Restart { wall_s: wall, sim_time_s: sim, generation, pid });
         }
-        Ok(())
     }
 
     /// The end: after the plant (`plant_over`), the bridge is stopped and pending restarts
@@ -602,6 +611,19 @@ impl Supervisor {
             let stop = !plant_over || plant_failed || m.role == Role::Bridge;
             if let (Some(c), true) = (&m.child, stop) {
                 signal(c, libc::SIGTERM);
+            }
+        }
+    }
+}
+
+impl Drop for Supervisor {
+    /// A supervisor that returns early (a child that cannot be waited for) leaves nothing
+    /// running: what is left is killed and reaped.
+    fn drop(&mut self) {
+        for m in &mut self.members {
+            if let Some(mut c) = m.child.take() {
+                let _ = c.kill();
+                let _ = c.wait();
             }
         }
     }
