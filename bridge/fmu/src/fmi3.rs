@@ -18,8 +18,11 @@ pub extern "C" fn fmi3GetVersion() -> *const c_char {
 }
 
 /// fmi3SetDebugLogging (errors are always logged).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi3SetDebugLogging(
+pub unsafe extern "C" fn fmi3SetDebugLogging(
     c: *mut c_void,
     logging_on: bool,
     _n: usize,
@@ -129,8 +132,11 @@ pub unsafe extern "C" fn fmi3FreeInstance(c: *mut c_void) {
 }
 
 /// fmi3EnterInitializationMode (with FMI 2.0's fmi2SetupExperiment folded in).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi3EnterInitializationMode(
+pub unsafe extern "C" fn fmi3EnterInitializationMode(
     c: *mut c_void,
     _tolerance_defined: bool,
     _tolerance: f64,
@@ -146,8 +152,11 @@ pub extern "C" fn fmi3EnterInitializationMode(
 }
 
 /// fmi3ExitInitializationMode: builds the model and trims it; the instance is then in step mode.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi3ExitInitializationMode(c: *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi3ExitInitializationMode(c: *mut c_void) -> c_int {
     with(c, |c| {
         let r = c.instance.exit_initialization();
         c.report(r)
@@ -155,8 +164,11 @@ pub extern "C" fn fmi3ExitInitializationMode(c: *mut c_void) -> c_int {
 }
 
 /// fmi3EnterStepMode: the instance is already in step mode (no event mode).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi3EnterStepMode(c: *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi3EnterStepMode(c: *mut c_void) -> c_int {
     with(c, |c| {
         if c.instance.phase() == crate::instance::Phase::StepComplete {
             Status::Ok
@@ -167,8 +179,11 @@ pub extern "C" fn fmi3EnterStepMode(c: *mut c_void) -> c_int {
 }
 
 /// fmi3Terminate.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi3Terminate(c: *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi3Terminate(c: *mut c_void) -> c_int {
     with(c, |c| {
         let r = c.instance.terminate();
         c.report(r)
@@ -176,8 +191,11 @@ pub extern "C" fn fmi3Terminate(c: *mut c_void) -> c_int {
 }
 
 /// fmi3Reset.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi3Reset(c: *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi3Reset(c: *mut c_void) -> c_int {
     with(c, |c| {
         c.instance.reset();
         Status::Ok
@@ -186,7 +204,10 @@ pub extern "C" fn fmi3Reset(c: *mut c_void) -> c_int {
 
 /// Every variable is a scalar: with nValues equal to nValueReferences the call is FMI 2.0's
 /// `fmi2_call`; otherwise fmi3Error, logged.
-fn scalars(c: *mut c_void, n: usize, n_values: usize, fmi2_call: impl FnOnce() -> c_int) -> c_int {
+///
+/// # Safety
+/// As [`crate::with`]'s.
+unsafe fn scalars(c: *mut c_void, n: usize, n_values: usize, fmi2_call: impl FnOnce() -> c_int) -> c_int {
     if n == n_values {
         return fmi2_call();
     }
@@ -328,9 +349,14 @@ pub unsafe extern "C" fn fmi3DoStep(
 macro_rules! not_provided {
     ($($name:ident),* $(,)?) => {
         $(
+            /// Not provided: fmi3Error, logged.
+            ///
+            /// # Safety
+            /// As [`crate::with`]'s.
             #[no_mangle]
-            pub extern "C" fn $name(c: *mut c_void) -> c_int {
-                unsupported(c, stringify!($name))
+            pub unsafe extern "C" fn $name(c: *mut c_void) -> c_int {
+                // SAFETY: the caller's contract is `unsupported`'s.
+                unsafe { unsupported(c, stringify!($name)) }
             }
         )*
     };

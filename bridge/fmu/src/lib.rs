@@ -112,7 +112,14 @@ impl Component {
 }
 
 /// Runs `f` on the component behind `c`: fmi2Error for a null component, fmi2Fatal for a panic.
-pub(crate) fn with(c: *mut c_void, f: impl FnOnce(&mut Component) -> Status) -> c_int {
+///
+/// # Safety
+/// `c` is null or a component this library's fmi2Instantiate or fmi3InstantiateCoSimulation
+/// returned and fmi2FreeInstance / fmi3FreeInstance has not freed, and no other FMI call on
+/// it runs at the same time (what the FMI standards ask of an importer: it passes the instance
+/// back unchanged, never after freeing it, one call at a time). Every exported function that
+/// takes an instance passes this contract on to its caller, the importer.
+pub(crate) unsafe fn with(c: *mut c_void, f: impl FnOnce(&mut Component) -> Status) -> c_int {
     if c.is_null() {
         return Status::Error as c_int;
     }
@@ -268,7 +275,7 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
 /// fmi2SetDebugLogging (the categories are not filtered: errors are always logged).
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetDebugLogging(
     c: *mut c_void,
@@ -285,7 +292,7 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
 /// fmi2SetupExperiment (the tolerance is not used: the integrator is fixed-step).
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetupExperiment(
     c: *mut c_void,
@@ -305,7 +312,7 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
 /// fmi2EnterInitializationMode.
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> c_int {
     with(c, |c| {
@@ -317,7 +324,7 @@ pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> c_int {
 /// fmi2ExitInitializationMode: builds the model and trims it.
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> c_int {
     with(c, |c| {
@@ -332,7 +339,7 @@ pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> c_int {
 /// fmi2Terminate.
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> c_int {
     with(c, |c| {
@@ -344,7 +351,7 @@ pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> c_int {
 /// fmi2Reset.
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> c_int {
     with(c, |c| {
@@ -375,7 +382,7 @@ pub(crate) fn each<V, R>(
 /// fmi2GetReal.
 ///
 /// # Safety
-/// `vr` and `value` hold `n` values.
+/// `vr` and `value` hold `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const u32, n: usize, value: *mut f64) -> c_int {
     with(c, |c| {
@@ -391,7 +398,7 @@ pub unsafe extern "C" fn fmi2GetReal(c: *mut c_void, vr: *const u32, n: usize, v
 /// fmi2GetInteger.
 ///
 /// # Safety
-/// `vr` and `value` hold `n` values.
+/// `vr` and `value` hold `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetInteger(
     c: *mut c_void,
@@ -412,7 +419,7 @@ pub unsafe extern "C" fn fmi2GetInteger(
 /// fmi2GetBoolean: there are no Boolean variables.
 ///
 /// # Safety
-/// `vr` holds `n` values.
+/// `vr` holds `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetBoolean(
     c: *mut c_void,
@@ -432,7 +439,7 @@ pub unsafe extern "C" fn fmi2GetBoolean(
 /// fmi2GetString.
 ///
 /// # Safety
-/// `vr` and `value` hold `n` values.
+/// `vr` and `value` hold `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetString(
     c: *mut c_void,
@@ -463,7 +470,7 @@ pub unsafe extern "C" fn fmi2GetString(
 /// fmi2SetReal.
 ///
 /// # Safety
-/// `vr` and `value` hold `n` values.
+/// `vr` and `value` hold `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetReal(c: *mut c_void, vr: *const u32, n: usize, value: *const f64) -> c_int {
     with(c, |c| {
@@ -476,7 +483,7 @@ pub unsafe extern "C" fn fmi2SetReal(c: *mut c_void, vr: *const u32, n: usize, v
 /// fmi2SetInteger.
 ///
 /// # Safety
-/// `vr` and `value` hold `n` values.
+/// `vr` and `value` hold `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetInteger(
     c: *mut c_void,
@@ -494,7 +501,7 @@ pub unsafe extern "C" fn fmi2SetInteger(
 /// fmi2SetBoolean: there are no Boolean variables.
 ///
 /// # Safety
-/// `vr` holds `n` values.
+/// `vr` holds `n` values. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetBoolean(
     c: *mut c_void,
@@ -509,7 +516,7 @@ pub unsafe extern "C" fn fmi2SetBoolean(
 /// fmi2SetString.
 ///
 /// # Safety
-/// `vr` and `value` hold `n` values, each a NUL-terminated string.
+/// `vr` and `value` hold `n` values, each a NUL-terminated string. `c` as [`with`]'s.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetString(
     c: *mut c_void,
@@ -533,7 +540,7 @@ pub unsafe extern "C" fn fmi2SetString(
 /// the inputs held.
 ///
 /// # Safety
-/// `c` as for every call.
+/// `c` as [`with`]'s: null or a live instance of this library.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2DoStep(c: *mut c_void, t: f64, h: f64, _no_set_state_prior: c_int) -> c_int {
     with(c, |c| {
@@ -543,31 +550,46 @@ pub unsafe extern "C" fn fmi2DoStep(c: *mut c_void, t: f64, h: f64, _no_set_stat
 }
 
 /// A call this FMU does not provide (modelDescription.xml says so): fmi2Error, logged.
-pub(crate) fn unsupported(c: *mut c_void, call: &str) -> c_int {
+///
+/// # Safety
+/// As [`with`]'s.
+pub(crate) unsafe fn unsupported(c: *mut c_void, call: &str) -> c_int {
     with(c, |c| c.refuse(format!("{call}: not provided by this FMU")))
 }
 
 /// Not provided (canGetAndSetFMUstate = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetFMUstate(c: *mut c_void, _state: *mut *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi2GetFMUstate(c: *mut c_void, _state: *mut *mut c_void) -> c_int {
     unsupported(c, "fmi2GetFMUstate")
 }
 
 /// Not provided (canGetAndSetFMUstate = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2SetFMUstate(c: *mut c_void, _state: *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi2SetFMUstate(c: *mut c_void, _state: *mut c_void) -> c_int {
     unsupported(c, "fmi2SetFMUstate")
 }
 
 /// Not provided (canGetAndSetFMUstate = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2FreeFMUstate(c: *mut c_void, _state: *mut *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi2FreeFMUstate(c: *mut c_void, _state: *mut *mut c_void) -> c_int {
     unsupported(c, "fmi2FreeFMUstate")
 }
 
 /// Not provided (canSerializeFMUstate = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2SerializedFMUstateSize(
+pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     c: *mut c_void,
     _state: *mut c_void,
     _size: *mut usize,
@@ -576,8 +598,11 @@ pub extern "C" fn fmi2SerializedFMUstateSize(
 }
 
 /// Not provided (canSerializeFMUstate = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2SerializeFMUstate(
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
     c: *mut c_void,
     _state: *mut c_void,
     _bytes: *mut u8,
@@ -587,8 +612,11 @@ pub extern "C" fn fmi2SerializeFMUstate(
 }
 
 /// Not provided (canSerializeFMUstate = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2DeSerializeFMUstate(
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     c: *mut c_void,
     _bytes: *const u8,
     _size: usize,
@@ -598,8 +626,11 @@ pub extern "C" fn fmi2DeSerializeFMUstate(
 }
 
 /// Not provided (providesDirectionalDerivative = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetDirectionalDerivative(
+pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
     c: *mut c_void,
     _unknown: *const u32,
     _n_unknown: usize,
@@ -612,8 +643,11 @@ pub extern "C" fn fmi2GetDirectionalDerivative(
 }
 
 /// Not provided (canInterpolateInputs = false).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2SetRealInputDerivatives(
+pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
     c: *mut c_void,
     _vr: *const u32,
     _n: usize,
@@ -624,8 +658,11 @@ pub extern "C" fn fmi2SetRealInputDerivatives(
 }
 
 /// Not provided (maxOutputDerivativeOrder = 0).
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetRealOutputDerivatives(
+pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
     c: *mut c_void,
     _vr: *const u32,
     _n: usize,
@@ -636,38 +673,56 @@ pub extern "C" fn fmi2GetRealOutputDerivatives(
 }
 
 /// Not provided: steps are synchronous.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2CancelStep(c: *mut c_void) -> c_int {
+pub unsafe extern "C" fn fmi2CancelStep(c: *mut c_void) -> c_int {
     unsupported(c, "fmi2CancelStep")
 }
 
 /// Not provided: steps are synchronous.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetStatus(c: *mut c_void, _kind: c_int, _value: *mut c_int) -> c_int {
+pub unsafe extern "C" fn fmi2GetStatus(c: *mut c_void, _kind: c_int, _value: *mut c_int) -> c_int {
     unsupported(c, "fmi2GetStatus")
 }
 
 /// Not provided: steps are synchronous.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetRealStatus(c: *mut c_void, _kind: c_int, _value: *mut f64) -> c_int {
+pub unsafe extern "C" fn fmi2GetRealStatus(c: *mut c_void, _kind: c_int, _value: *mut f64) -> c_int {
     unsupported(c, "fmi2GetRealStatus")
 }
 
 /// Not provided: steps are synchronous.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetIntegerStatus(c: *mut c_void, _kind: c_int, _value: *mut c_int) -> c_int {
+pub unsafe extern "C" fn fmi2GetIntegerStatus(c: *mut c_void, _kind: c_int, _value: *mut c_int) -> c_int {
     unsupported(c, "fmi2GetIntegerStatus")
 }
 
 /// Not provided: steps are synchronous.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetBooleanStatus(c: *mut c_void, _kind: c_int, _value: *mut c_int) -> c_int {
+pub unsafe extern "C" fn fmi2GetBooleanStatus(c: *mut c_void, _kind: c_int, _value: *mut c_int) -> c_int {
     unsupported(c, "fmi2GetBooleanStatus")
 }
 
 /// Not provided: steps are synchronous.
+///
+/// # Safety
+/// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub extern "C" fn fmi2GetStringStatus(c: *mut c_void, _kind: c_int, _value: *mut *const c_char) -> c_int {
+pub unsafe extern "C" fn fmi2GetStringStatus(c: *mut c_void, _kind: c_int, _value: *mut *const c_char) -> c_int {
     unsupported(c, "fmi2GetStringStatus")
 }
 
