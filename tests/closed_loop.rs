@@ -155,7 +155,11 @@ fn real_time_at_one_kilohertz_keeps_every_state_on_its_deadline() {
         lateness[1],
         machine.lateness_us[1]
     );
-    assert!(age_controller >= lateness[0], "state age {age_controller} µs below the publish lateness {} µs", lateness[0]);
+    assert!(
+        age_controller >= lateness[0],
+        "state age {age_controller} µs below the publish lateness {} µs",
+        lateness[0]
+    );
     assert!(
         (age_controller - age_plant).abs() <= 0.1 * age_controller.max(age_plant) + 2.0,
         "the controller measured a state age of {age_controller} µs, the plant {age_plant} µs"
@@ -186,7 +190,11 @@ fn answers_after_the_window_are_counted_late_and_the_plant_keeps_its_schedule() 
         number(&f.plant, &["failsafe_episodes"])
     );
     assert!(late >= 0.95 * steps, "only {late} of {steps} answers counted late");
-    assert_eq!(number(&f.plant, &["failsafe_episodes"]), 0.0, "the held command is within the failsafe timeout");
+    assert_eq!(
+        number(&f.plant, &["failsafe_episodes"]),
+        0.0,
+        "the held command is within the failsafe timeout"
+    );
     assert_eq!(number(&f.plant, &["commands_applied"]), steps, "every step applied the freshest command");
     assert!(number(&f.plant, &["round_trip_us", "p50"]) >= 700.0, "the delay was not applied");
     // On its deadline: the late answers do not delay the states.

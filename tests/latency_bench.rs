@@ -258,7 +258,8 @@ fn echo_ice(prefix: &str, anticipate: bool) -> BenchResult<()> {
             rx.acknowledge().map_err(err)?;
             live.seen();
             let due = state.deadline_ns + state.period_ns;
-            window = (anticipate && state.period_ns > 0).then(|| (due - LEAD.as_nanos() as u64, due + POLL_WINDOW.as_nanos() as u64));
+            window = (anticipate && state.period_ns > 0)
+                .then(|| (due - LEAD.as_nanos() as u64, due + POLL_WINDOW.as_nanos() as u64));
             polling = false;
             continue;
         }
@@ -516,7 +517,11 @@ struct Pacer {
 
 impl Pacer {
     fn new(lead: Duration) -> Self {
-        Self { next_ns: monotonic_ns(), lead_ns: lead.as_nanos() as u64, poller: schemas::timing::Poller::spinning() }
+        Self {
+            next_ns: monotonic_ns(),
+            lead_ns: lead.as_nanos() as u64,
+            poller: schemas::timing::Poller::spinning(),
+        }
     }
 
     fn wait(&mut self) -> u64 {
@@ -597,7 +602,8 @@ fn cpu_seconds(peer: &Peer) -> f64 {
     let own = schemas::timing::cpu_usage().process_s;
     let Some(pid) = peer.child.as_ref().map(Child::id) else { return own };
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let fields: Vec<&str> = stat.rsplit_once(')').map_or(Vec::new(), |(_, rest)| rest.split_whitespace().collect());
+    let fields: Vec<&str> =
+        stat.rsplit_once(')').map_or(Vec::new(), |(_, rest)| rest.split_whitespace().collect());
     let tick = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
     // SAFETY: sysconf has no preconditions.
     let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
@@ -647,7 +653,8 @@ fn measure(link: &mut dyn Link, peer: &mut Peer, samples: usize, lead: Duration)
     }
     let cpu_us = (cpu_seconds(peer) - cpu_at_warm) * 1e6 / histogram.len().max(1) as f64;
     let elapsed = started.elapsed();
-    let steal = schemas::timing::steal_share(steal_before, schemas::timing::host_steal_s(), elapsed.as_secs_f64());
+    let steal =
+        schemas::timing::steal_share(steal_before, schemas::timing::host_steal_s(), elapsed.as_secs_f64());
     Ok(Outcome { histogram, lost, elapsed, cpu_us, steal })
 }
 
@@ -731,7 +738,17 @@ fn print_table(results: &[(Transport, Outcome)]) {
     println!();
     println!(
         "{:<24} {:>9} {:>9} {:>9} | {:>22} | {:>10} | {:>9} {:>6} {:>5} {:>6} {:>6}",
-        "transport", "p50 µs", "p99 µs", "p99.9 µs", "UDP/x  p50  p99 p99.9", "CPU µs/rt", "(max µs)", "n", "lost", "time", "steal"
+        "transport",
+        "p50 µs",
+        "p99 µs",
+        "p99.9 µs",
+        "UDP/x  p50  p99 p99.9",
+        "CPU µs/rt",
+        "(max µs)",
+        "n",
+        "lost",
+        "time",
+        "steal"
     );
     for (transport, o) in results {
         let q: Vec<u64> = QUANTILES.iter().map(|(q, _)| o.histogram.value_at_quantile(*q)).collect();

@@ -152,7 +152,9 @@ fn a_long_lockstep_flight_loses_no_sample_and_its_memory_stays_flat() {
     });
     let steps = (duration * 1e3).round();
     let every = Duration::from_secs_f64((duration / 300.0).clamp(0.25, 2.0));
-    println!("soak: {duration} s of flight at n = {n} ({steps} lockstep exchanges), RSS sampled every {every:?}");
+    println!(
+        "soak: {duration} s of flight at n = {n} ({steps} lockstep exchanges), RSS sampled every {every:?}"
+    );
     let dir = scratch_dir("soak");
     let path = scenario(&dir, "scenario.toml", &soak_scenario(duration, n));
     let p = prefix("soak");

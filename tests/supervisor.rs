@@ -26,7 +26,8 @@ fn pids_of(exe: &str, prefix: &str) -> Vec<i32> {
     for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
         let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
         let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else { continue };
-        let args: Vec<String> = raw.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        let args: Vec<String> =
+            raw.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
         let runs = args.first().is_some_and(|a| Path::new(a).file_name().is_some_and(|f| f == exe));
         if runs && args.iter().any(|a| a == prefix) {
             pids.push(pid);
@@ -128,7 +129,13 @@ fn supervision(dir: &Path) -> serde_json::Value {
 /// Kills the controller at `kill_at` s of a `duration` s flight and checks the episode: the
 /// exit code, every row, FAILSAFE within the timeout and a margin, a new holder within 2 s,
 /// the attitude, the summary. Returns the flight's directory and the episode.
-fn kill_controller(test: &str, duration: f64, kill_at: f64, extra: &str, args: &[&str]) -> (PathBuf, serde_json::Value) {
+fn kill_controller(
+    test: &str,
+    duration: f64,
+    kill_at: f64,
+    extra: &str,
+    args: &[&str],
+) -> (PathBuf, serde_json::Value) {
     let _one_at_a_time = exclusive();
     let flight = Flight::start(test, &bank_hold(duration, extra), &[&["--no-bridge"][..], args].concat());
     let watch = Watch::new(&flight.prefix, "supervisor-watch");
@@ -136,10 +143,12 @@ fn kill_controller(test: &str, duration: f64, kill_at: f64, extra: &str, args: &
     let pid = pid_of("gtm-controller", &flight.prefix);
     assert_eq!(before.authority_controller, pid as u32, "the controller's id is its pid");
     signal(pid, libc::SIGKILL);
-    let killed_at = watch.newest(Duration::from_millis(100)).map_or(before.header.sim_time_s, |s| s.header.sim_time_s);
+    let killed_at =
+        watch.newest(Duration::from_millis(100)).map_or(before.header.sim_time_s, |s| s.header.sim_time_s);
     let lockstep = args.contains(&"--lockstep");
     if !lockstep {
-        let (took, holder) = watch.new_holder(pid as u32, Duration::from_secs(10)).expect("a new controller took over");
+        let (took, holder) =
+            watch.new_holder(pid as u32, Duration::from_secs(10)).expect("a new controller took over");
         println!(
             "{test}: controller {} holds authority (epoch {}) {:.2} s after the kill",
             holder.authority_controller,
@@ -197,7 +206,8 @@ fn a_killed_controller_is_restarted_and_the_real_time_flight_completes() {
 /// enters FAILSAFE, flies on at real-time pace, and the restarted controller takes over.
 #[test]
 fn a_killed_controller_in_lockstep_waits_out_the_lockstep_timeout_and_the_flight_completes() {
-    let (_, e) = kill_controller("sup_lockstep", 15.0, 5.0, "[plant]\nlockstep_timeout_s = 0.02", &["--lockstep"]);
+    let (_, e) =
+        kill_controller("sup_lockstep", 15.0, 5.0, "[plant]\nlockstep_timeout_s = 0.02", &["--lockstep"]);
     let lasted = number(&e["failsafe"], &["duration_s"]);
     let wall = number(&e["restart"], &["wall_s"]) - number(&e, &["wall_s"]);
     println!("sup_lockstep: FAILSAFE {lasted:.3} s of simulated time; restart {wall:.3} s after the exit");
@@ -211,7 +221,8 @@ fn a_stopped_controller_is_found_hung_killed_after_the_grace_and_restarted() {
     watch.until(4.0);
     let pid = pid_of("gtm-controller", &flight.prefix);
     signal(pid, libc::SIGSTOP);
-    let (took, _) = watch.new_holder(pid as u32, Duration::from_secs(10)).expect("a new controller took over");
+    let (took, _) =
+        watch.new_holder(pid as u32, Duration::from_secs(10)).expect("a new controller took over");
     println!("sup_stop: a new controller holds authority {:.2} s after SIGSTOP", took.as_secs_f64());
     drop(watch);
     let (code, stderr, dir, prefix) = flight.finish();
@@ -233,7 +244,8 @@ fn a_stopped_controller_is_found_hung_killed_after_the_grace_and_restarted() {
 #[test]
 fn without_restarts_the_flight_finishes_in_failsafe_with_exit_code_3() {
     let _one_at_a_time = exclusive();
-    let flight = Flight::start("sup_never", &bank_hold(10.0, ""), &["--no-bridge", "--controller-restart", "never"]);
+    let flight =
+        Flight::start("sup_never", &bank_hold(10.0, ""), &["--no-bridge", "--controller-restart", "never"]);
     let watch = Watch::new(&flight.prefix, "supervisor-watch");
     let before = watch.until(4.0);
     signal(pid_of("gtm-controller", &flight.prefix), libc::SIGKILL);
@@ -254,7 +266,8 @@ fn without_restarts_the_flight_finishes_in_failsafe_with_exit_code_3() {
 #[test]
 fn a_killed_bridge_is_restarted_and_the_ground_station_sees_heartbeats_again() {
     let _one_at_a_time = exclusive();
-    let port = std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).expect("a free port").port();
+    let port =
+        std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).expect("a free port").port();
     let dir = scratch_dir("sup_bridge");
     let seen = dir.join("client.json");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("mavlink_client.py");
@@ -288,7 +301,10 @@ fn a_killed_bridge_is_restarted_and_the_ground_station_sees_heartbeats_again() {
         .filter(|m| m["mavpackettype"] == "HEARTBEAT")
         .map(|m| m["_wall"].as_f64().unwrap())
         .collect();
-    let (before, after) = (heartbeats.iter().filter(|t| **t < killed).count(), heartbeats.iter().filter(|t| **t > killed + 0.5).count());
+    let (before, after) = (
+        heartbeats.iter().filter(|t| **t < killed).count(),
+        heartbeats.iter().filter(|t| **t > killed + 0.5).count(),
+    );
     let gap = heartbeats.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
     println!("sup_bridge: heartbeats {before} before the kill, {after} after it; longest gap {gap:.2} s");
     assert!(before >= 2 && after >= 3, "heartbeats before {before}, after {after}");
@@ -330,11 +346,19 @@ fn killing_gtm_fly_itself_stops_every_process_of_its_flight() {
     assert_eq!(running, [1, 1, 1], "the flight's processes");
     flight.fly.signal(libc::SIGKILL);
     let killed = Instant::now();
-    let left = || ["gtm-plant", "gtm-controller", "gtm-bridge"].iter().map(|exe| pids_of(exe, &flight.prefix).len()).sum::<usize>();
+    let left = || {
+        ["gtm-plant", "gtm-controller", "gtm-bridge"]
+            .iter()
+            .map(|exe| pids_of(exe, &flight.prefix).len())
+            .sum::<usize>()
+    };
     while left() > 0 && killed.elapsed() < Duration::from_secs(15) {
         std::thread::sleep(Duration::from_millis(20));
     }
-    println!("sup_self: the flight's processes were gone {:.2} s after gtm fly was killed", killed.elapsed().as_secs_f64());
+    println!(
+        "sup_self: the flight's processes were gone {:.2} s after gtm fly was killed",
+        killed.elapsed().as_secs_f64()
+    );
     assert_eq!(left(), 0, "processes of the flight still running after gtm fly was killed");
     let _ = services::remove_domain(&flight.prefix);
 }

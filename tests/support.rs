@@ -190,7 +190,10 @@ impl Watch {
         let since = Instant::now();
         while since.elapsed() < within {
             if let Some(s) = self.newest(Duration::from_millis(50)) {
-                if s.authority_controller != old && s.authority_controller != 0 && s.flags & plant_flags::FAILSAFE == 0 {
+                if s.authority_controller != old
+                    && s.authority_controller != 0
+                    && s.flags & plant_flags::FAILSAFE == 0
+                {
                     return Some((since.elapsed(), s));
                 }
             }

@@ -356,7 +356,11 @@ fn answer(
     };
     let mut report = ControllerReport {
         law: Some(law.law()),
-        waiting: [waiting.lead_ns as f64 * 1e-9, waiting.poll_ns as f64 * 1e-9, waiting.delay_ns as f64 * 1e-9],
+        waiting: [
+            waiting.lead_ns as f64 * 1e-9,
+            waiting.poll_ns as f64 * 1e-9,
+            waiting.delay_ns as f64 * 1e-9,
+        ],
         ..ControllerReport::default()
     };
     let mut profile = wait_for_profile(&ports, reference_wait_s, &mut report)?;
@@ -452,7 +456,9 @@ fn answer(
             break;
         }
         let expected = Expected::after(&state, waiting);
-        let Some((next, next_received_ns)) = next_state(&ports, silence, Some(expected), &mut poller, &mut report)? else {
+        let Some((next, next_received_ns)) =
+            next_state(&ports, silence, Some(expected), &mut poller, &mut report)?
+        else {
             report.ending =
                 Some(if services::termination_requested() { Ending::Signal } else { Ending::PlantSilent });
             break;
@@ -630,7 +636,9 @@ fn take_states(
         report.states_received += 1;
         if s.check().is_err() {
             report.bad_states += 1;
-        } else if s.header.sent_ns > after_ns && newest.is_none_or(|(n, _)| s.header.sent_ns > n.header.sent_ns) {
+        } else if s.header.sent_ns > after_ns
+            && newest.is_none_or(|(n, _)| s.header.sent_ns > n.header.sent_ns)
+        {
             *newest = Some((s, received_ns));
         }
     }

@@ -79,13 +79,17 @@ fn main() {
     for (name, model) in [("full n = 5", &full), ("reduced m = 2", &reduced)] {
         let omega_h = multirate_run(model, r).1;
         let h = stable_rk4_step(model);
-        let rounds: Vec<(f64, f64)> = (0..5).map(|_| (multirate_run(model, r).0, rk4_rtf(model, h))).collect();
+        let rounds: Vec<(f64, f64)> =
+            (0..5).map(|_| (multirate_run(model, r).0, rk4_rtf(model, h))).collect();
         let median = |mut v: Vec<f64>| {
             v.sort_by(f64::total_cmp);
             v[v.len() / 2]
         };
         let ratios: Vec<f64> = rounds.iter().map(|(m, k)| m / k).collect();
-        let (low, high) = (ratios.iter().cloned().fold(f64::INFINITY, f64::min), ratios.iter().cloned().fold(0.0, f64::max));
+        let (low, high) = (
+            ratios.iter().cloned().fold(f64::INFINITY, f64::min),
+            ratios.iter().cloned().fold(0.0, f64::max),
+        );
         println!(
             "{name:<16} {:>14.1} {omega_h:>10.2} {:>15.4} {:>10.2} {:>9.0}x ({low:.0}–{high:.0})",
             median(rounds.iter().map(|r| r.0).collect()),
@@ -94,8 +98,13 @@ fn main() {
             median(ratios.clone())
         );
     }
-    println!("\nmulti-rate real-time factor against the model order (1 kHz), r = 1 and r = 4 sub-steps in use");
-    println!("{:>3} {:>5} {:>14} {:>10} {:>10} {:>10}", "n", "N", "stiffest [Hz]", "omega*H", "RTF r=1", "RTF r=4");
+    println!(
+        "\nmulti-rate real-time factor against the model order (1 kHz), r = 1 and r = 4 sub-steps in use"
+    );
+    println!(
+        "{:>3} {:>5} {:>14} {:>10} {:>10} {:>10}",
+        "n", "N", "stiffest [Hz]", "omega*H", "RTF r=1", "RTF r=4"
+    );
     for n in 1..=12 {
         let model = gtm(n);
         let stiffest = vacuum_modes(&model).expect("modes").frequencies_hz().last().copied().unwrap_or(0.0);

@@ -440,14 +440,21 @@ fn integrated_eigenvalue(
 #[test]
 fn elastic_modes_decay_and_ring_at_their_eigenvalues() {
     let options = MultiRateOptions { elastic_substeps: 1, ..MultiRateOptions::default() };
-    println!("{:>3} {:>5} {:>12} {:>12} {:>10} {:>12} {:>12} {:>9}", "n", "mode", "vacuum [Hz]", "sigma lin", "sigma sim", "err sigma", "f lin [Hz]", "err f");
+    println!(
+        "{:>3} {:>5} {:>12} {:>12} {:>10} {:>12} {:>12} {:>9}",
+        "n", "mode", "vacuum [Hz]", "sigma lin", "sigma sim", "err sigma", "f lin [Hz]", "err f"
+    );
     let mut worst = (0.0_f64, 0.0_f64);
     for n in [1, 5, 8, 12] {
         let model = gtm(n);
         let t = trimmed(&model);
         let lin = linearize(&model, &t.state, &t.controls, &Environment::default(), 1e-6).unwrap();
-        let eigen: Vec<Complex<f64>> =
-            plant::linear::eigenvalues(&lin.a).unwrap().iter().map(|e| e.value).filter(|v| v.im > 1.0).collect();
+        let eigen: Vec<Complex<f64>> = plant::linear::eigenvalues(&lin.a)
+            .unwrap()
+            .iter()
+            .map(|e| e.value)
+            .filter(|v| v.im > 1.0)
+            .collect();
         let modes = plant::modal::vacuum_modes(&model).unwrap();
         let elastic = modes.omega_squared.len() - 6;
         let mut used = vec![false; eigen.len()];
@@ -457,13 +464,18 @@ fn elastic_modes_decay_and_ring_at_their_eigenvalues() {
                 .iter()
                 .enumerate()
                 .filter(|(i, _)| !used[*i])
-                .min_by(|a, b| (a.1 - Complex::new(0.0, omega)).norm().total_cmp(&(b.1 - Complex::new(0.0, omega)).norm()))
+                .min_by(|a, b| {
+                    (a.1 - Complex::new(0.0, omega))
+                        .norm()
+                        .total_cmp(&(b.1 - Complex::new(0.0, omega)).norm())
+                })
                 .unwrap();
             used[index] = true;
             let mode = eigenpair(&lin.a, *value);
             let duration = (1.0 / value.re.abs()).clamp(0.3, 2.0);
             let measured = integrated_eigenvalue(&model, &t, &mode, options, duration);
-            let (err_sigma, err_f) = ((measured.re - value.re) / value.re, (measured.im - value.im) / value.im);
+            let (err_sigma, err_f) =
+                ((measured.re - value.re) / value.re, (measured.im - value.im) / value.im);
             println!(
                 "{n:>3} {:>5} {:>12.2} {:>12.4} {:>10.4} {:>11.3}% {:>12.2} {:>8.4}%",
                 7 + j,
@@ -474,9 +486,23 @@ fn elastic_modes_decay_and_ring_at_their_eigenvalues() {
                 value.im / TAU,
                 100.0 * err_f
             );
-            assert!(value.re < 0.0, "n = {n}, mode {}: the linear model says it is unstable ({value})", 7 + j);
-            assert!(err_sigma.abs() < 0.02, "n = {n}, mode {}: decays at {} 1/s, eigenvalue {value}", 7 + j, measured.re);
-            assert!(err_f.abs() < 0.005, "n = {n}, mode {}: rings at {} rad/s, eigenvalue {value}", 7 + j, measured.im);
+            assert!(
+                value.re < 0.0,
+                "n = {n}, mode {}: the linear model says it is unstable ({value})",
+                7 + j
+            );
+            assert!(
+                err_sigma.abs() < 0.02,
+                "n = {n}, mode {}: decays at {} 1/s, eigenvalue {value}",
+                7 + j,
+                measured.re
+            );
+            assert!(
+                err_f.abs() < 0.005,
+                "n = {n}, mode {}: rings at {} rad/s, eigenvalue {value}",
+                7 + j,
+                measured.im
+            );
             worst = (worst.0.max(err_sigma.abs()), worst.1.max(err_f.abs()));
         }
     }
@@ -615,9 +641,10 @@ fn a_very_flexible_aircraft_follows_the_reference() {
     let t = trimmed(&model);
     let env = Environment::default();
     let duration = 3.0;
-    let states = fly_multirate(&model, &t.state, &t.controls, &env, MultiRateOptions::default(), duration, |s| {
-        doublet(&t.controls, s)
-    });
+    let states =
+        fly_multirate(&model, &t.state, &t.controls, &env, MultiRateOptions::default(), duration, |s| {
+            doublet(&t.controls, s)
+        });
     let mut rk4 = Rk4::new(&model);
     let mut x = t.state.clone();
     let (h, layout) = (1e-4, StateLayout::of(&model));
@@ -630,9 +657,12 @@ fn a_very_flexible_aircraft_follows_the_reference() {
         let m = &states[k + 1];
         peak = peak.max((x[4] - t.theta_rad).abs());
         worst = worst.max((m[4] - x[4]).abs());
-        let elastic = x.rows(StateLayout::ELASTIC, layout.n_e) - t.state.rows(StateLayout::ELASTIC, layout.n_e);
+        let elastic =
+            x.rows(StateLayout::ELASTIC, layout.n_e) - t.state.rows(StateLayout::ELASTIC, layout.n_e);
         elastic_peak = elastic_peak.max(elastic.amax());
-        elastic_worst = elastic_worst.max((m.rows(StateLayout::ELASTIC, layout.n_e) - x.rows(StateLayout::ELASTIC, layout.n_e)).amax());
+        elastic_worst = elastic_worst.max(
+            (m.rows(StateLayout::ELASTIC, layout.n_e) - x.rows(StateLayout::ELASTIC, layout.n_e)).amax(),
+        );
     }
     println!(
         "wing EI at 2 %: pitch differs from RK4 by {:.3} % of its peak {peak:.3e} rad, the elastic coordinates by {:.3} % of theirs {elastic_peak:.3e}",

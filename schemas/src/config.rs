@@ -136,9 +136,14 @@ impl PlantRuntime {
                 format!("{window}: must be shorter than the coupling period ({period_s} s)"),
             ));
         }
-        for (field, v) in [("plant.publish_lead_s", self.publish_lead_s), ("plant.command_poll_s", self.command_poll_s)] {
+        for (field, v) in
+            [("plant.publish_lead_s", self.publish_lead_s), ("plant.command_poll_s", self.command_poll_s)]
+        {
             if v >= period_s {
-                return Err(refuse(field, format!("{v}: must be shorter than the coupling period ({period_s} s)")));
+                return Err(refuse(
+                    field,
+                    format!("{v}: must be shorter than the coupling period ({period_s} s)"),
+                ));
             }
         }
         Ok(())

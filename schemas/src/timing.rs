@@ -211,7 +211,11 @@ pub fn allowed_cores() -> Vec<usize> {
     } else {
         Vec::new()
     };
-    if cores.is_empty() { (0..online_cores()).collect() } else { cores }
+    if cores.is_empty() {
+        (0..online_cores()).collect()
+    } else {
+        cores
+    }
 }
 
 /// Runs the calling thread on `cores` only (threads it spawns afterwards inherit them): one

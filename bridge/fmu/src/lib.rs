@@ -722,7 +722,11 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(c: *mut c_void, _kind: c_int, _val
 /// # Safety
 /// As [`crate::with`]'s: `c` is null or a live instance of this library.
 #[no_mangle]
-pub unsafe extern "C" fn fmi2GetStringStatus(c: *mut c_void, _kind: c_int, _value: *mut *const c_char) -> c_int {
+pub unsafe extern "C" fn fmi2GetStringStatus(
+    c: *mut c_void,
+    _kind: c_int,
+    _value: *mut *const c_char,
+) -> c_int {
     unsupported(c, "fmi2GetStringStatus")
 }
 

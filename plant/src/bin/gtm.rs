@@ -10,11 +10,11 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use plant::cli::compare::{run_compare, CompareArgs};
 use plant::cli::flight::FlightArgs;
 use plant::cli::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
-use plant::cli::supervise::{Policy, RestartPolicy};
 use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use plant::cli::modes::{run_modes, ModesArgs};
 use plant::cli::report::run_report;
 use plant::cli::sim::run_sim;
+use plant::cli::supervise::{Policy, RestartPolicy};
 use plant::cli::swap::{run_swap, SwapArgs};
 use plant::cli::trim::run_trim;
 use schemas::config::Law;
@@ -282,14 +282,25 @@ fn main() -> ExitCode {
             let bridge = (!no_bridge).then_some(gcs);
             Policy::new(controller_restart, max_restarts, hang_grace)
                 .and_then(|policy| {
-                    run_fly(&FlyArgs { scenario, n, out, lockstep, prefix, plots: !no_plots, rt_priority, law, bridge, policy })
+                    run_fly(&FlyArgs {
+                        scenario,
+                        n,
+                        out,
+                        lockstep,
+                        prefix,
+                        plots: !no_plots,
+                        rt_priority,
+                        law,
+                        bridge,
+                        policy,
+                    })
                 })
                 .map(|flown| {
-                if flown.ended_in_failsafe {
-                    success = ExitCode::from(FLOWN_IN_FAILSAFE);
-                }
-                flown.text
-            })
+                    if flown.ended_in_failsafe {
+                        success = ExitCode::from(FLOWN_IN_FAILSAFE);
+                    }
+                    flown.text
+                })
         }
     };
     match result {

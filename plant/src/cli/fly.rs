@@ -179,7 +179,8 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         args.policy.restart.name()
     );
     eprintln!("gtm fly: to change the law in flight: {}", swap_command(&prefix, args.scenario.as_deref()));
-    let floor = (!args.lockstep).then(|| HostFloor::start(prepared.scenario.integrator.coupling_rate_hz, args.rt_priority));
+    let floor = (!args.lockstep)
+        .then(|| HostFloor::start(prepared.scenario.integrator.coupling_rate_hz, args.rt_priority));
     let seen = supervisor.run(&reference, &status, prepared.scenario.duration_s);
     let floor = floor.map(HostFloor::stop);
     drop((reference, status, node));
@@ -193,7 +194,10 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     let wall = started.elapsed().as_secs_f64();
     if let Some(code) = seen.bridge_failed {
         // The ground station's view is lost, not the flight.
-        eprintln!("gtm fly: warning: {BRIDGE} ended with {}; the flight went on without it", supervise::describe(&code));
+        eprintln!(
+            "gtm fly: warning: {BRIDGE} ended with {}; the flight went on without it",
+            supervise::describe(&code)
+        );
     }
     let plant_ok = seen.plant_exit.is_some_and(|e| e.success());
     if !plant_ok {
@@ -242,7 +246,8 @@ impl HostFloor {
 fn controller_lines(t: &mut String, c: &serde_json::Value, generation: u32, out: &Path) {
     if generation > 1 {
         let dir = supervise::controller_out(out, generation);
-        let _ = writeln!(t, "controller     generation {generation} (restarted; its files in {})", dir.display());
+        let _ =
+            writeln!(t, "controller     generation {generation} (restarted; its files in {})", dir.display());
     }
     let rms = |k: usize| c["tracking"]["rms_error"][k].as_f64().unwrap_or(f64::NAN);
     let peak = |k: usize| c["tracking"]["peak_error"][k].as_f64().unwrap_or(f64::NAN);
@@ -342,7 +347,10 @@ fn report(
     match &latest {
         Some((generation, c)) => controller_lines(&mut t, c, *generation, &args.out),
         None => {
-            let _ = writeln!(t, "law            no controller summary: the controller was lost and not restarted");
+            let _ = writeln!(
+                t,
+                "law            no controller summary: the controller was lost and not restarted"
+            );
         }
     }
     let q = |name: &str| {
@@ -459,7 +467,8 @@ fn report(
     });
     write_json(&args.out.join("fly_summary.json"), &combined)?;
     let mut files = vec!["log.csv".to_string()];
-    let controller_csv = latest.as_ref().map(|(g, _)| supervise::controller_out(&args.out, *g).join("controller.csv"));
+    let controller_csv =
+        latest.as_ref().map(|(g, _)| supervise::controller_out(&args.out, *g).join("controller.csv"));
     if let Some(path) = &controller_csv {
         files.push(path.strip_prefix(&args.out).unwrap_or(path).display().to_string());
     }
@@ -502,9 +511,9 @@ fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: &serde_json::Valu
             // The first FAILSAFE interval not over before the episode (a controller's).
             let failsafe = (e.role == Role::Controller)
                 .then(|| {
-                    let k = intervals[used.min(intervals.len())..].iter().position(|i| {
-                        i["end_s"].as_f64().is_none_or(|end| end >= e.sim_time_s - 0.2)
-                    })?;
+                    let k = intervals[used.min(intervals.len())..]
+                        .iter()
+                        .position(|i| i["end_s"].as_f64().is_none_or(|end| end >= e.sim_time_s - 0.2))?;
                     used += k + 1;
                     Some(intervals[used - 1].clone())
                 })
@@ -522,10 +531,12 @@ fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: &serde_json::Valu
     let handovers: Vec<serde_json::Value> = seen
         .handovers
         .iter()
-        .map(|h| serde_json::json!({
-            "pid": h.pid, "wall_s": h.wall_s, "sim_time_s": h.sim_time_s,
-            "holder": h.holder.map(|(id, epoch)| serde_json::json!({"controller": id, "epoch": epoch})),
-        }))
+        .map(|h| {
+            serde_json::json!({
+                "pid": h.pid, "wall_s": h.wall_s, "sim_time_s": h.sim_time_s,
+                "holder": h.holder.map(|(id, epoch)| serde_json::json!({"controller": id, "epoch": epoch})),
+            })
+        })
         .collect();
     serde_json::json!({
         "policy": args.policy.restart.name(),
@@ -546,7 +557,12 @@ fn episode_lines(t: &mut String, supervision: &serde_json::Value) {
     if episodes.is_empty() && handovers.is_empty() {
         return;
     }
-    let _ = writeln!(t, "episodes       {} (restart policy {})", episodes.len(), supervision["policy"].as_str().unwrap_or("?"));
+    let _ = writeln!(
+        t,
+        "episodes       {} (restart policy {})",
+        episodes.len(),
+        supervision["policy"].as_str().unwrap_or("?")
+    );
     let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     for e in episodes {
         let mut line = format!(
@@ -558,7 +574,13 @@ fn episode_lines(t: &mut String, supervision: &serde_json::Value) {
         let fs = &e["failsafe"];
         if fs.is_object() {
             match fs["end_s"].as_f64() {
-                Some(end) => line += &format!("; FAILSAFE {:.3} s ({:.3}–{end:.3} s)", end - num(&fs["start_s"]), num(&fs["start_s"])),
+                Some(end) => {
+                    line += &format!(
+                        "; FAILSAFE {:.3} s ({:.3}–{end:.3} s)",
+                        end - num(&fs["start_s"]),
+                        num(&fs["start_s"])
+                    )
+                }
                 None => line += &format!("; FAILSAFE from {:.3} s to the end", num(&fs["start_s"])),
             }
         }
@@ -594,7 +616,12 @@ fn episode_lines(t: &mut String, supervision: &serde_json::Value) {
 
 /// The plant failed: `fly_summary.json` with what there is (the supervision, and the other
 /// processes' summaries, which they write when stopped), for the error message's list.
-fn write_crash_summary(args: &FlyArgs, mode: &str, prefix: &str, seen: &Supervision) -> Result<String, CliError> {
+fn write_crash_summary(
+    args: &FlyArgs,
+    mode: &str,
+    prefix: &str,
+    seen: &Supervision,
+) -> Result<String, CliError> {
     let optional = |path: PathBuf| path.is_file().then(|| read_json(&path).ok()).flatten();
     let plant = optional(args.out.join("plant_summary.json"));
     let latest = latest_controller(&args.out, seen.generations.0);
@@ -613,7 +640,9 @@ fn write_crash_summary(args: &FlyArgs, mode: &str, prefix: &str, seen: &Supervis
         .collect();
     if let Some((g, _)) = &latest {
         let dir = supervise::controller_out(&args.out, *g);
-        let shown = |name: &str| dir.join(name).strip_prefix(&args.out).map(|p| p.display().to_string()).unwrap_or_default();
+        let shown = |name: &str| {
+            dir.join(name).strip_prefix(&args.out).map(|p| p.display().to_string()).unwrap_or_default()
+        };
         kept.extend([shown("controller.csv"), shown("controller_summary.json")]);
     }
     kept.push("fly_summary.json".into());

@@ -96,7 +96,10 @@ impl Policy {
             });
         }
         if max_restarts > 100 {
-            return Err(CliError::Argument { name: "--max-restarts", reason: format!("{max_restarts}: at most 100") });
+            return Err(CliError::Argument {
+                name: "--max-restarts",
+                reason: format!("{max_restarts}: at most 100"),
+            });
         }
         Ok(Self { restart, max_restarts, hang_grace: Duration::from_secs_f64(hang_grace_s) })
     }
@@ -383,8 +386,7 @@ impl Supervisor {
         let generation = |role| self.member(role).map_or(0, |m| m.generation);
         self.seen.generations = (generation(Role::Controller), generation(Role::Bridge));
         self.seen.plant_exit = self.member(Role::Plant).and_then(|m| m.exit);
-        self.seen.bridge_failed =
-            self.member(Role::Bridge).and_then(|m| m.exit).filter(|e| !e.success());
+        self.seen.bridge_failed = self.member(Role::Bridge).and_then(|m| m.exit).filter(|e| !e.success());
         self.seen.last_sim_time_s = self.sim_time();
         Ok(std::mem::take(&mut self.seen))
     }
@@ -420,7 +422,10 @@ impl Supervisor {
         } else if s.authority_controller != 0 {
             for mut h in self.left.extract_if(.., |h| h.pid != s.authority_controller) {
                 h.holder = Some((s.authority_controller, s.authority_epoch));
-                eprintln!("\rgtm fly: controller {} handed over to controller {} (epoch {})", h.pid, s.authority_controller, s.authority_epoch);
+                eprintln!(
+                    "\rgtm fly: controller {} handed over to controller {} (epoch {})",
+                    h.pid, s.authority_controller, s.authority_epoch
+                );
                 self.seen.handovers.push(h);
             }
         }
@@ -450,7 +455,11 @@ impl Supervisor {
             if m.role == Role::Controller && m.generation == 1 && self.status.is_none() {
                 // The flight never started: a setup error (the scenario, the design), which
                 // a restart would only repeat.
-                let why = format!("{} {pid} ended with {} before the flight started", m.role.name(), describe(&exit));
+                let why = format!(
+                    "{} {pid} ended with {} before the flight started",
+                    m.role.name(),
+                    describe(&exit)
+                );
                 self.seen.startup_failure = Some(why);
                 self.stop_all(false);
                 continue;
@@ -582,7 +591,8 @@ impl Supervisor {
             eprintln!("\rgtm fly: {} restarted (generation {generation}, pid {pid})", m.role.name());
             (m.child, m.generation, m.started, m.claimed, m.restart_at, m.exit) =
                 (Some(child), generation, Instant::now(), false, None, None);
-            self.seen.episodes[episode].restart = Some(Restart { wall_s: wall, sim_time_s: sim, generation, pid });
+            self.seen.episodes[episode].restart =
+                Some(Restart { wall_s: wall, sim_time_s: sim, generation, pid });
         }
     }
 
@@ -592,7 +602,8 @@ impl Supervisor {
     fn stop_all(&mut self, plant_over: bool) {
         let plant_failed = self.member(Role::Plant).and_then(|m| m.exit).is_some_and(|e| !e.success());
         if plant_failed {
-            let exit = self.member(Role::Plant).and_then(|m| m.exit).map(|e| describe(&e)).unwrap_or_default();
+            let exit =
+                self.member(Role::Plant).and_then(|m| m.exit).map(|e| describe(&e)).unwrap_or_default();
             let (wall, sim) = (self.wall(), self.sim_time());
             self.seen.episodes.push(Episode {
                 role: Role::Plant,

@@ -79,7 +79,13 @@ pub fn flight_data(
 /// The air data at state `x`, and the load factor and specific force of the applied loads'
 /// force resultant `force` (gravity, thrust, aerodynamics; body axes, N) — from a force balance
 /// ([`flight_data`]) or from the integrator's own (`MultiRate::applied_force`).
-pub fn air_data(model: &Model, x: &DVector<f64>, force: &Vector3<f64>, env: &Environment, t: f64) -> FlightData {
+pub fn air_data(
+    model: &Model,
+    x: &DVector<f64>,
+    force: &Vector3<f64>,
+    env: &Environment,
+    t: f64,
+) -> FlightData {
     let RigidState { position, euler, v, .. } = RigidState::of(&StateLayout::of(model), x);
     let c = direction_cosines(euler.x, euler.y, euler.z);
     let m = model.structure.mass.total_mass();

@@ -109,7 +109,8 @@ impl ElasticPropagator {
         h: f64,
     ) -> Result<Self, MultiRateError> {
         let m = omega_squared.len();
-        let scale: Vec<f64> = omega_squared.iter().map(|w2| if *w2 > 0.0 { w2.sqrt() } else { 1.0 }).collect();
+        let scale: Vec<f64> =
+            omega_squared.iter().map(|w2| if *w2 > 0.0 { w2.sqrt() } else { 1.0 }).collect();
         let balance = |i: usize| if i < m { scale[i] } else { 1.0 };
         let (q0, c0) = (reference.dynamic_pressure, reference.pressure_over_speed);
         let mut a = Mat::<f64>::zeros(2 * m, 2 * m);

@@ -135,7 +135,10 @@ mod tests {
             for k in 0..5 {
                 let expected = scalar_phi(*v, k);
                 let got = f.phi[k][(i, i)];
-                assert!((got - expected).abs() <= 1e-12 * expected.abs().max(1e-3), "phi_{k}({v}) = {got}, expected {expected}");
+                assert!(
+                    (got - expected).abs() <= 1e-12 * expected.abs().max(1e-3),
+                    "phi_{k}({v}) = {got}, expected {expected}"
+                );
             }
         }
     }
@@ -164,7 +167,9 @@ mod tests {
     #[test]
     fn a_dense_matrix_against_the_augmented_exponential() {
         let n = 6;
-        let x = Mat::from_fn(n, n, |i, j| (((i * 7 + j * 3) % 11) as f64 - 5.0) * 0.9 + if i == j { -2.0 } else { 0.0 });
+        let x = Mat::from_fn(n, n, |i, j| {
+            (((i * 7 + j * 3) % 11) as f64 - 5.0) * 0.9 + if i == j { -2.0 } else { 0.0 }
+        });
         let f = phi_functions(x.as_ref()).unwrap();
         let mut big = nalgebra::DMatrix::<f64>::zeros(5 * n, 5 * n);
         for i in 0..n {
@@ -183,7 +188,12 @@ mod tests {
             for i in 0..n {
                 for j in 0..n {
                     let d = (f.phi[k][(i, j)] - e[(i, k * n + j)]).abs();
-                    assert!(d < 1e-11 * scale, "phi_{k}[{i},{j}]: {} against {}", f.phi[k][(i, j)], e[(i, k * n + j)]);
+                    assert!(
+                        d < 1e-11 * scale,
+                        "phi_{k}[{i},{j}]: {} against {}",
+                        f.phi[k][(i, j)],
+                        e[(i, k * n + j)]
+                    );
                 }
             }
         }

@@ -14,5 +14,8 @@ mod rk4;
 
 pub use dopri::{AdaptiveStats, DormandPrince, Tolerances};
 pub use elastic::{REFRESH_LAG_S, REFRESH_TOLERANCE};
-pub use multirate::{AeroelasticCondition, Handoff, DEFAULT_ELASTIC_SUBSTEPS, MultiRate, MultiRateError, MultiRateOptions, StepTimes};
+pub use multirate::{
+    AeroelasticCondition, Handoff, MultiRate, MultiRateError, MultiRateOptions, StepTimes,
+    DEFAULT_ELASTIC_SUBSTEPS,
+};
 pub use rk4::Rk4;

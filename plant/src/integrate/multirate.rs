@@ -86,14 +86,14 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector, Matrix3xX, Matrix6, Vector3, Vector6};
 
-use super::elastic::{AeroelasticFeedback, ElasticJob, ElasticPropagator, ElasticThread, PropagatorRefresh};
 pub use super::elastic::AeroelasticCondition;
+use super::elastic::{AeroelasticFeedback, ElasticJob, ElasticPropagator, ElasticThread, PropagatorRefresh};
 use crate::dynamics::{
     force_balance, Controls, DynamicsError, Environment, RigidState, Scratch, StateLayout,
 };
 use crate::frames::euler_rates;
-use crate::modal::{symmetric_definite_eigen, ModalError};
 use crate::linalg::dot;
+use crate::modal::{symmetric_definite_eigen, ModalError};
 use crate::model::{Model, Support};
 use crate::structure::mass::MassTerms;
 
@@ -230,7 +230,14 @@ pub struct StepTimes {
 }
 
 impl StepTimes {
-    fn record(&mut self, started: Instant, balancing: Instant, waiting: Instant, received: Instant, job: &ElasticJob) {
+    fn record(
+        &mut self,
+        started: Instant,
+        balancing: Instant,
+        waiting: Instant,
+        received: Instant,
+        job: &ElasticJob,
+    ) {
         let ended = Instant::now();
         let total = (ended - started).as_secs_f64();
         let balance = (waiting - balancing).as_secs_f64();
@@ -345,7 +352,13 @@ impl InertiaCoupling {
         p.columns_mut(3, 3).copy_from(&phi_omega_t);
         let mut q_t = DMatrix::zeros(n, 6);
         q_t.columns_mut(0, 3).copy_from(&phi_omega_t);
-        InertiaCoupling { column: DVector::zeros(n), unit: DVector::zeros(n), c: DMatrix::zeros(n, 3), p, q_t }
+        InertiaCoupling {
+            column: DVector::zeros(n),
+            unit: DVector::zeros(n),
+            c: DMatrix::zeros(n, 3),
+            p,
+            q_t,
+        }
     }
 
     /// `modal` ← (I + Φᵀ ΔM Φ)⁻¹ `modal`, ΔM at the q_e of the scratch's last evaluation.
@@ -794,8 +807,18 @@ impl MultiRate {
         self.predicted.1 -= &job.eta_dot;
         self.modal.gemv(-at_next.dynamic_pressure, &self.feedback.stiffness, &self.predicted.0, 1.0);
         self.modal.gemv(-at_next.pressure_over_speed, &self.feedback.damping, &self.predicted.1, 1.0);
-        self.applied_force.gemv(-at_next.dynamic_pressure, &self.feedback.force_stiffness, &self.predicted.0, 1.0);
-        self.applied_force.gemv(-at_next.pressure_over_speed, &self.feedback.force_damping, &self.predicted.1, 1.0);
+        self.applied_force.gemv(
+            -at_next.dynamic_pressure,
+            &self.feedback.force_stiffness,
+            &self.predicted.0,
+            1.0,
+        );
+        self.applied_force.gemv(
+            -at_next.pressure_over_speed,
+            &self.feedback.force_damping,
+            &self.predicted.1,
+            1.0,
+        );
         self.assemble(&job.eta, &job.eta_dot, self.rigid_momentum);
         self.times.record(started, balancing, waiting, received, &job);
         self.job = Some(job);
@@ -865,7 +888,12 @@ impl MultiRate {
 
     /// The part of ṡ_r that does not move with the elastic motion: G_r minus the rigid rows of
     /// the aeroelastic feedback at (η, η̇), which the elastic thread integrates instead.
-    fn rigid_rest(&self, condition: AeroelasticCondition, eta: &DVector<f64>, eta_dot: &DVector<f64>) -> Vector6<f64> {
+    fn rigid_rest(
+        &self,
+        condition: AeroelasticCondition,
+        eta: &DVector<f64>,
+        eta_dot: &DVector<f64>,
+    ) -> Vector6<f64> {
         let mut rest: Vector6<f64> = self.modal.fixed_rows::<6>(0).into_owned();
         rest.gemv(-condition.dynamic_pressure, &self.feedback.stiffness.fixed_rows::<6>(0), eta, 1.0);
         rest.gemv(-condition.pressure_over_speed, &self.feedback.damping.fixed_rows::<6>(0), eta_dot, 1.0);
@@ -974,7 +1002,12 @@ fn check_options(model: &Model, options: &MultiRateOptions) -> Result<(), MultiR
 }
 
 /// q̄ and q̄/U from the airspeed U at the body origin (zero without aerodynamics).
-fn flight_condition(x: &DVector<f64>, layout: &StateLayout, env: &Environment, t: f64) -> AeroelasticCondition {
+fn flight_condition(
+    x: &DVector<f64>,
+    layout: &StateLayout,
+    env: &Environment,
+    t: f64,
+) -> AeroelasticCondition {
     let rigid = RigidState::of(layout, x);
     let wind =
         env.wind.map(|w| rigid.direction_cosines() * w.velocity_ned(&rigid.position, t)).unwrap_or_default();

@@ -110,7 +110,10 @@ impl From<SimError> for PlantError {
 
 /// Loads a flight scenario: the file, or the built-in flight; `model_order` replaces its
 /// `[model] n` (checked as the file's value is).
-pub fn load_flight(path: Option<&Path>, model_order: Option<usize>) -> Result<(Scenario, String, PathBuf), SimError> {
+pub fn load_flight(
+    path: Option<&Path>,
+    model_order: Option<usize>,
+) -> Result<(Scenario, String, PathBuf), SimError> {
     let (mut scenario, mut source, base) = match path {
         Some(p) => {
             let scenario = Scenario::from_file(p)?;
@@ -342,7 +345,9 @@ impl Plant<'_> {
         let columns = sim::log_columns(model);
         let chunk_rows = (log_stream::LogStream::CHUNK_S * p.scenario.output.log_rate_hz).ceil() as usize + 1;
         let mut log = match run.log {
-            Some(path) => Some(log_stream::LogStream::create(path, &columns, chunk_rows).map_err(PlantError::Output)?),
+            Some(path) => {
+                Some(log_stream::LogStream::create(path, &columns, chunk_rows).map_err(PlantError::Output)?)
+            }
             None => None,
         };
         let chunk_len = columns.len() * chunk_rows;
@@ -411,9 +416,10 @@ impl Plant<'_> {
                 // answer) are taken as they come: under a flood of them the queue would keep
                 // only the newest few until the next window.
                 let mut poller = self.poller;
-                let woke = schemas::timing::wait_until_ns_with(deadline, timing.publish_lead_ns, &mut poller, |t| {
-                    self.take_commands_until(t)
-                });
+                let woke =
+                    schemas::timing::wait_until_ns_with(deadline, timing.publish_lead_ns, &mut poller, |t| {
+                        self.take_commands_until(t)
+                    });
                 self.poller = poller;
                 self.stats.wake_lateness.record(woke?);
             }
@@ -471,8 +477,13 @@ impl Plant<'_> {
             elastic_substeps: integrator.elastic_substeps(),
             propagator_refreshes: integrator.propagator_refreshes(),
             integrator_times: integrator.step_times(),
-            schedule: [timing.period_ns, timing.command_window_ns, timing.publish_lead_ns, timing.command_poll_ns]
-                .map(|ns| ns as f64 * 1e-9),
+            schedule: [
+                timing.period_ns,
+                timing.command_window_ns,
+                timing.publish_lead_ns,
+                timing.command_poll_ns,
+            ]
+            .map(|ns| ns as f64 * 1e-9),
             cpu: schemas::timing::cpu_usage(),
             poll_back_offs: self.poller.back_offs(),
         })
@@ -857,7 +868,11 @@ pub fn print_summary(r: &PlantReport, mode: Mode) {
         q(&s.publishing)
     );
     if mode == Mode::Realtime {
-        eprintln!("  publish lateness: {}; state age at the controller {}", q(&s.publish_lateness), q(&s.state_age));
+        eprintln!(
+            "  publish lateness: {}; state age at the controller {}",
+            q(&s.publish_lateness),
+            q(&s.state_age)
+        );
         eprintln!("  wake lateness: {}; step compute {}", q(&s.wake_lateness), q(&s.step_compute));
     }
 }

@@ -138,12 +138,8 @@ mod tests {
         let q_dot = DVector::from_fn(9, |i, _| (i as f64 * 0.7).cos());
         let mut out = vec![f64::NAN; 12 * 9];
         parts.products(q.as_slice(), q_dot.as_slice(), &mut out);
-        let expected: Vec<DVector<f64>> = g
-            .iter()
-            .chain(&w)
-            .map(|m| m * &q)
-            .chain(w.iter().map(|m| m * &q_dot))
-            .collect();
+        let expected: Vec<DVector<f64>> =
+            g.iter().chain(&w).map(|m| m * &q).chain(w.iter().map(|m| m * &q_dot)).collect();
         for (k, e) in expected.iter().enumerate() {
             let got = DVector::from_column_slice(&out[k * 9..(k + 1) * 9]);
             assert!((got - e).amax() < 1e-12, "product {k}");
