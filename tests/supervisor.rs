@@ -236,7 +236,7 @@ fn a_stopped_controller_is_found_hung_killed_after_the_grace_and_restarted() {
     assert_eq!(e["restart"]["generation"], 2);
     let lasted = number(&e["failsafe"], &["duration_s"]);
     println!("sup_stop: FAILSAFE lasted {lasted:.3} s (grace 0.5 s)");
-    assert!(lasted >= 0.5 && lasted < 3.0, "FAILSAFE {lasted} s");
+    assert!((0.5..3.0).contains(&lasted), "FAILSAFE {lasted} s");
     assert!(pids_of("gtm-controller", &prefix).is_empty(), "the stopped controller is still there");
     assert_domain_gone(&prefix);
 }

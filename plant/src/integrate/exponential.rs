@@ -88,9 +88,9 @@ pub fn phi_functions(x: MatRef<'_, f64>) -> Option<PhiFunctions> {
 fn double(phi: &mut [Mat<f64>; 5], work: &mut Mat<f64>) {
     for k in (1..5).rev() {
         matmul(work.as_mut(), Accum::Replace, phi[0].as_ref(), phi[k].as_ref(), 1.0, Par::Seq);
-        for j in 1..=k {
+        for (j, p) in phi[..=k].iter().enumerate().skip(1) {
             let c = 1.0 / factorial(k - j);
-            let (w, p) = (&mut *work, &phi[j]);
+            let w = &mut *work;
             for col in 0..w.ncols() {
                 for row in 0..w.nrows() {
                     w[(row, col)] += c * p[(row, col)];

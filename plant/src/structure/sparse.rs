@@ -124,7 +124,7 @@ mod tests {
     fn interleaved_products_equal_the_dense_ones() {
         let pattern = |seed: usize| {
             DMatrix::from_fn(9, 9, move |i, j| {
-                if (i / 3 == j / 3 || j < 3) && (i * 5 + j * 3 + seed) % 7 != 0 {
+                if (i / 3 == j / 3 || j < 3) && !(i * 5 + j * 3 + seed).is_multiple_of(7) {
                     ((i * 7 + j * 11 + seed * 13) % 17) as f64 - 8.0
                 } else {
                     0.0
