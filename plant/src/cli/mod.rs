@@ -23,6 +23,33 @@ use crate::data::DataError;
 use crate::modal::ModalError;
 use crate::model::ModelError;
 
+/// A progress line on stderr: rewritten in place on a terminal, a line of its own otherwise
+/// (a log file, a CI job), so that a log holds no carriage returns.
+pub fn progress(line: &str) {
+    use std::io::{IsTerminal, Write};
+    let mut err = std::io::stderr().lock();
+    let _ = if err.is_terminal() { write!(err, "\r{line}") } else { writeln!(err, "{line}") };
+    let _ = err.flush();
+}
+
+/// A message among progress lines ([`progress`]): on a line of its own either way.
+pub fn note(line: &str) {
+    use std::io::IsTerminal;
+    if std::io::stderr().is_terminal() {
+        eprintln!("\r{line}");
+    } else {
+        eprintln!("{line}");
+    }
+}
+
+/// Ends a run of progress lines: the line rewritten in place is closed on a terminal.
+pub fn progress_done() {
+    use std::io::IsTerminal;
+    if std::io::stderr().is_terminal() {
+        eprintln!();
+    }
+}
+
 /// Why a command failed.
 #[derive(Debug)]
 pub enum CliError {

@@ -352,7 +352,7 @@ impl Supervisor {
             status.refresh();
             while let Ok(Some(s)) = status.try_receive() {
                 if s.header.sim_time_s >= next_report {
-                    eprint!("\r  t = {:5.1} s of {duration_s:.0} s", s.header.sim_time_s);
+                    super::progress(&format!("  t = {:5.1} s of {duration_s:.0} s", s.header.sim_time_s));
                     next_report += duration_s / 10.0;
                 }
                 self.observe(s);
@@ -382,7 +382,7 @@ impl Supervisor {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        eprintln!();
+        super::progress_done();
         let generation = |role| self.member(role).map_or(0, |m| m.generation);
         self.seen.generations = (generation(Role::Controller), generation(Role::Bridge));
         self.seen.plant_exit = self.member(Role::Plant).and_then(|m| m.exit);
@@ -422,10 +422,10 @@ impl Supervisor {
         } else if s.authority_controller != 0 {
             for mut h in self.left.extract_if(.., |h| h.pid != s.authority_controller) {
                 h.holder = Some((s.authority_controller, s.authority_epoch));
-                eprintln!(
-                    "\rgtm fly: controller {} handed over to controller {} (epoch {})",
+                super::note(&format!(
+                    "gtm fly: controller {} handed over to controller {} (epoch {})",
                     h.pid, s.authority_controller, s.authority_epoch
-                );
+                ));
                 self.seen.handovers.push(h);
             }
         }
@@ -481,7 +481,7 @@ impl Supervisor {
                     self.seen.episodes.len() - 1
                 }
             };
-            eprintln!("\rgtm fly: {}", self.seen.episodes[episode].what);
+            super::note(&format!("gtm fly: {}", self.seen.episodes[episode].what));
             self.schedule_restart(k, episode);
         }
         Ok(())
@@ -501,7 +501,10 @@ impl Supervisor {
                 _ => format!("restart limit reached ({limit})"),
             };
             let going_on = if m.role == Role::Controller { "in FAILSAFE" } else { "without telemetry" };
-            eprintln!("\rgtm fly: {} not restarted ({why}); the flight goes on {going_on}", m.role.name());
+            super::note(&format!(
+                "gtm fly: {} not restarted ({why}); the flight goes on {going_on}",
+                m.role.name()
+            ));
             self.seen.episodes[episode].not_restarted = Some(why);
         }
     }
@@ -559,7 +562,7 @@ impl Supervisor {
                     "the plant in FAILSAFE for {:.2} s with no controller of gtm fly running (the one swapped in has gone)",
                     (now - since).as_secs_f64()
                 );
-                eprintln!("\rgtm fly: {what}");
+                super::note(&format!("gtm fly: {what}"));
                 self.seen.episodes.push(Episode { what, ..episode });
                 let e = self.seen.episodes.len() - 1;
                 self.schedule_restart(k, e);
@@ -581,14 +584,17 @@ impl Supervisor {
             let child = match spawn(m.role, &m.recipe, generation) {
                 Ok(child) => child,
                 Err(e) => {
-                    eprintln!("\rgtm fly: {} not restarted: {e}", m.role.name());
+                    super::note(&format!("gtm fly: {} not restarted: {e}", m.role.name()));
                     (m.restart_at, m.gave_up) = (None, true);
                     self.seen.episodes[episode].not_restarted = Some(e.to_string());
                     continue;
                 }
             };
             let pid = child.id();
-            eprintln!("\rgtm fly: {} restarted (generation {generation}, pid {pid})", m.role.name());
+            super::note(&format!(
+                "gtm fly: {} restarted (generation {generation}, pid {pid})",
+                m.role.name()
+            ));
             (m.child, m.generation, m.started, m.claimed, m.restart_at, m.exit) =
                 (Some(child), generation, Instant::now(), false, None, None);
             self.seen.episodes[episode].restart =

@@ -439,7 +439,11 @@ impl Plant<'_> {
                 self.publish_status(k as f64 * period, false)?;
             }
             if run.verbose && k % (steps / 20).max(1) == 0 {
-                eprint!("\rgtm-plant: {:5.1} s of {:.1} s", k as f64 * period, run.duration_s);
+                crate::cli::progress(&format!(
+                    "gtm-plant: {:5.1} s of {:.1} s",
+                    k as f64 * period,
+                    run.duration_s
+                ));
             }
             self.stats.integrator_step.record(integrated.as_nanos() as u64);
             self.stats.publishing.record(self.sending.as_nanos() as u64);
@@ -462,7 +466,7 @@ impl Plant<'_> {
         let wall = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         self.publish_status(k as f64 * period, true)?;
         if run.verbose {
-            eprintln!();
+            crate::cli::progress_done();
         }
         let (omega_macro, omega_elastic) = integrator.stiffest_omega_h();
         Ok(PlantReport {
