@@ -1,8 +1,9 @@
 //! `gtm fly`: the main job. Starts the controller, MAVLink bridge and plant processes
 //! (siblings of the `gtm` executable) in a fresh iceoryx2 domain, publishes the scenario's
 //! reference profile, flies the scenario closed loop (real time by default, `--lockstep` as
-//! fast as possible), stops the bridge when the plant is done, reaps the children, and prints
-//! and writes the summary with plots.
+//! fast as possible) under the supervisor of [`super::supervise`] (a failed or hung controller
+//! or bridge is an episode answered by the restart policy), stops the bridge when the plant is
+//! done, reaps the children, removes the domain, and prints and writes the summary with plots.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
