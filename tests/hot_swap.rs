@@ -9,7 +9,9 @@
 use std::time::{Duration, Instant};
 
 use schemas::wire::plant_flags;
-use system_tests::{csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch};
+use system_tests::{
+    assert_rows_1ms_apart, csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch,
+};
 
 /// A real-time scenario of `duration` s: trim, then a 15° bank held from 3 s; every step logged.
 fn bank_hold(duration: f64, extra: &str) -> String {
@@ -70,7 +72,7 @@ fn swapping_baseline_ocm_baseline_mid_manoeuvre_leaves_no_gap_and_no_elevator_tr
     let [time, elevator] =
         <[Vec<f64>; 2]>::try_from(csv_columns(&dir.join("log.csv"), &["time_s", "elevator_rad"])).unwrap();
     assert_eq!(time.len(), 14_001);
-    assert!(time.windows(2).all(|w| ((w[1] - w[0]) - 1e-3).abs() < 1e-9), "a gap in the state sequence");
+    assert_rows_1ms_apart(&time);
     for t_h in [t1, t2] {
         let k0 = ((t_h - 0.05) * 1e3).round() as usize;
         let window = &elevator[k0..(k0 + 1050).min(elevator.len())];

@@ -10,7 +10,10 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use schemas::services;
-use system_tests::{csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch};
+use schemas::wire::PlantState;
+use system_tests::{
+    assert_rows_1ms_apart, csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch,
+};
 
 /// A flight of `duration` s: trim, then a 15° bank held from 3 s; every step logged; no plots.
 fn bank_hold(duration: f64, extra: &str) -> String {
@@ -70,6 +73,13 @@ impl Flight {
         Self { fly: Proc::spawn("gtm", &args), prefix, dir }
     }
 
+    /// Once the flight reaches `t` s, sends `sig` to its one `exe`; returns the state at `t`.
+    fn signal_at(&self, t: f64, exe: &str, sig: i32) -> PlantState {
+        let reached = Watch::new(&self.prefix, "supervisor-watch").until(t);
+        signal(pid_of(exe, &self.prefix), sig);
+        reached
+    }
+
     /// Waits for the end: exit code and stderr.
     fn finish(self) -> (Option<i32>, String, PathBuf, String) {
         let (status, stderr) = self.fly.finish(Duration::from_secs(120));
@@ -85,7 +95,7 @@ fn log_columns(dir: &Path, names: &[&str]) -> Vec<Vec<f64>> {
 fn assert_every_row(dir: &Path, duration: f64) {
     let [time] = <[Vec<f64>; 1]>::try_from(log_columns(dir, &["time_s"])).unwrap();
     assert_eq!(time.len(), (duration * 1e3) as usize + 1, "rows of log.csv");
-    assert!(time.windows(2).all(|w| ((w[1] - w[0]) - 1e-3).abs() < 1e-9), "a gap in the log");
+    assert_rows_1ms_apart(&time);
 }
 
 /// The largest difference of pitch and bank between two flights' logs, rad.
@@ -246,10 +256,7 @@ fn without_restarts_the_flight_finishes_in_failsafe_with_exit_code_3() {
     let _one_at_a_time = exclusive();
     let flight =
         Flight::start("sup_never", &bank_hold(10.0, ""), &["--no-bridge", "--controller-restart", "never"]);
-    let watch = Watch::new(&flight.prefix, "supervisor-watch");
-    let before = watch.until(4.0);
-    signal(pid_of("gtm-controller", &flight.prefix), libc::SIGKILL);
-    drop(watch);
+    let before = flight.signal_at(4.0, "gtm-controller", libc::SIGKILL);
     let (code, stderr, dir, prefix) = flight.finish();
     println!("sup_never:\n{stderr}");
     assert_eq!(code, Some(3), "gtm fly: {stderr}");
@@ -280,12 +287,8 @@ fn a_killed_bridge_is_restarted_and_the_ground_station_sees_heartbeats_again() {
     let client_started = Instant::now();
     std::thread::sleep(Duration::from_millis(500));
     let flight = Flight::start("sup_bridge", &bank_hold(12.0, ""), &["--gcs", &format!("127.0.0.1:{port}")]);
-    let watch = Watch::new(&flight.prefix, "supervisor-watch");
-    watch.until(4.0);
-    let bridge = pid_of("gtm-bridge", &flight.prefix);
-    signal(bridge, libc::SIGKILL);
+    flight.signal_at(4.0, "gtm-bridge", libc::SIGKILL);
     let killed = client_started.elapsed().as_secs_f64();
-    drop(watch);
     let (code, stderr, dir, prefix) = flight.finish();
     println!("sup_bridge:\n{stderr}");
     assert_eq!(code, Some(0), "gtm fly: {stderr}");
@@ -315,10 +318,7 @@ fn a_killed_bridge_is_restarted_and_the_ground_station_sees_heartbeats_again() {
 fn a_killed_plant_ends_the_flight_with_an_error_and_keeps_the_log() {
     let _one_at_a_time = exclusive();
     let flight = Flight::start("sup_plant", &bank_hold(12.0, ""), &[]);
-    let watch = Watch::new(&flight.prefix, "supervisor-watch");
-    let before = watch.until(4.0);
-    signal(pid_of("gtm-plant", &flight.prefix), libc::SIGKILL);
-    drop(watch);
+    let before = flight.signal_at(4.0, "gtm-plant", libc::SIGKILL);
     let (code, stderr, dir, prefix) = flight.finish();
     println!("sup_plant:\n{stderr}");
     assert_eq!(code, Some(1), "gtm fly: {stderr}");
@@ -327,7 +327,7 @@ fn a_killed_plant_ends_the_flight_with_an_error_and_keeps_the_log() {
     let last = time.last().copied().unwrap_or(0.0);
     println!("sup_plant: killed at t ≥ {:.3} s; the log goes to t = {last:.3} s", before.header.sim_time_s);
     assert!(last >= before.header.sim_time_s - 0.2, "the log stops at {last} s");
-    assert!(time.windows(2).all(|w| ((w[1] - w[0]) - 1e-3).abs() < 1e-9), "a gap in the log");
+    assert_rows_1ms_apart(&time);
     let fly = json(&dir.join("fly_summary.json"));
     assert_eq!(fly["plant_failed"], true);
     assert_eq!(fly["supervision"]["episodes"][0]["process"], "gtm-plant");

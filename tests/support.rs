@@ -201,3 +201,8 @@ impl Watch {
         None
     }
 }
+
+/// A log's `time_s` column has a row every millisecond, without a gap.
+pub fn assert_rows_1ms_apart(time: &[f64]) {
+    assert!(time.windows(2).all(|w| ((w[1] - w[0]) - 1e-3).abs() < 1e-9), "a gap in the log");
+}

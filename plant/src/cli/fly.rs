@@ -58,18 +58,15 @@ pub struct Flown {
 /// The exit code of a `gtm fly` whose flight ended in FAILSAFE.
 pub const FLOWN_IN_FAILSAFE: u8 = 3;
 
-fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
-    CliError::Output { path: what.to_string(), reason: reason.to_string() }
-}
-
 /// The executable `name` beside the running one.
 pub(crate) fn sibling(name: &str) -> Result<PathBuf, CliError> {
-    let exe = std::env::current_exe().map_err(|e| fail("gtm", format!("cannot locate itself: {e}")))?;
+    let exe =
+        std::env::current_exe().map_err(|e| CliError::output("gtm", format!("cannot locate itself: {e}")))?;
     let path = exe.with_file_name(name);
     if path.is_file() {
         Ok(path)
     } else {
-        Err(fail(
+        Err(CliError::output(
             &path.display().to_string(),
             format!(
                 "{name} is missing beside gtm; build every process with `cargo build --release --workspace`"
@@ -101,9 +98,9 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     let prepared = sim::prepare(scenario, &source, &base).map_err(CliError::Sim)?;
     let plant_exe = sibling("gtm-plant")?;
     let controller_exe = sibling("gtm-controller")?;
-    std::fs::create_dir_all(&args.out).map_err(|e| fail(&args.out.display().to_string(), e))?;
+    std::fs::create_dir_all(&args.out).map_err(|e| CliError::output(&args.out.display().to_string(), e))?;
     let prefix = args.prefix.clone().unwrap_or_else(|| format!("gtm_fly_{}", std::process::id()));
-    let ipc = |e: services::IpcError| fail("iceoryx2", e);
+    let ipc = |e: services::IpcError| CliError::output("iceoryx2", e);
     services::remove_dead_nodes(&prefix).map_err(ipc)?;
     let node = services::node(&prefix, "gtm-fly").map_err(ipc)?;
     let reference = services::reference_sender(&node).map_err(ipc)?;
@@ -152,7 +149,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         let mut p = clone_command(&controller);
         p.arg("--out").arg(&dir);
         if generation > 1 {
-            std::fs::create_dir_all(&dir).map_err(|e| fail(&dir.display().to_string(), e))?;
+            std::fs::create_dir_all(&dir).map_err(|e| CliError::output(&dir.display().to_string(), e))?;
             let _ = std::fs::remove_file(dir.join("controller_summary.json"));
             // The profile is in the reference service's history already.
             p.args(["--reference-wait", "2"]);
@@ -190,7 +187,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     let _ = services::remove_domain(&prefix);
     let seen = seen?;
     if let Some(why) = &seen.startup_failure {
-        return Err(fail("gtm fly", format!("{why} (see its message above)")));
+        return Err(CliError::output("gtm fly", format!("{why} (see its message above)")));
     }
     let wall = started.elapsed().as_secs_f64();
     if let Some(code) = seen.bridge_failed {
@@ -204,7 +201,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     if !plant_ok {
         let exit = seen.plant_exit.map_or("an unknown status".into(), |e| supervise::describe(&e));
         let kept = write_crash_summary(args, mode, &prefix, &seen)?;
-        return Err(fail(
+        return Err(CliError::output(
             "gtm-plant",
             format!(
                 "ended with {exit} at t = {:.1} s (its last status); the flight is over. Kept in {}: {kept}",
@@ -312,13 +309,14 @@ fn cpu_share(cpu: &serde_json::Value) -> String {
 }
 
 pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
-    serde_json::from_str(&text).map_err(|e| fail(&path.display().to_string(), e))
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::output(&path.display().to_string(), e))?;
+    serde_json::from_str(&text).map_err(|e| CliError::output(&path.display().to_string(), e))
 }
 
 pub(crate) fn read_log(path: &Path) -> Result<Log, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| fail(&path.display().to_string(), e))?;
-    Log::from_csv(&text, &path.display().to_string()).map_err(|e| fail(&path.display().to_string(), e))
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::output(&path.display().to_string(), e))?;
+    Log::from_csv(&text, &path.display().to_string())
+        .map_err(|e| CliError::output(&path.display().to_string(), e))
 }
 
 /// The combined summary: printed, and written as `fly_summary.json`; plots from the logs.
@@ -495,7 +493,7 @@ fn report(
 
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(value).unwrap_or_default() + "\n";
-    std::fs::write(path, text).map_err(|e| fail(&path.display().to_string(), e))
+    std::fs::write(path, text).map_err(|e| CliError::output(&path.display().to_string(), e))
 }
 
 /// The supervision's record as JSON (`fly_summary.json`'s `supervision`): the policy, each

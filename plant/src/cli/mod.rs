@@ -83,6 +83,13 @@ pub enum CliError {
     },
 }
 
+impl CliError {
+    /// An [`CliError::Output`] failure of `what` (a file, a process, a service) for `reason`.
+    pub fn output(what: &str, reason: impl fmt::Display) -> Self {
+        Self::Output { path: what.to_string(), reason: reason.to_string() }
+    }
+}
+
 impl fmt::Display for CliError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

@@ -277,10 +277,6 @@ fn signal_name(signal: i32) -> &'static str {
     }
 }
 
-fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
-    CliError::Output { path: what.to_string(), reason: reason.to_string() }
-}
-
 /// Starts generation `generation` of `role`. The child gets SIGTERM should `gtm fly` itself
 /// die (killed outright, it cannot stop them): no flight goes on unsupervised.
 fn spawn(role: Role, recipe: &Recipe, generation: u32) -> Result<Child, CliError> {
@@ -295,7 +291,7 @@ fn spawn(role: Role, recipe: &Recipe, generation: u32) -> Result<Child, CliError
             Ok(())
         });
     }
-    command.spawn().map_err(|e| fail(role.name(), format!("cannot start: {e}")))
+    command.spawn().map_err(|e| CliError::output(role.name(), format!("cannot start: {e}")))
 }
 
 fn signal(child: &Child, signal: i32) {
@@ -391,6 +387,16 @@ impl Supervisor {
         Ok(std::mem::take(&mut self.seen))
     }
 
+    /// Records an episode of `role`'s `generation` (process `pid`, 0 for none) now: at this
+    /// wall time and the plant's last status. Returns its index.
+    fn record(&mut self, role: Role, what: String, pid: u32, generation: u32) -> usize {
+        let (wall_s, sim_time_s) = (self.wall(), self.sim_time());
+        let episode =
+            Episode { role, what, pid, generation, wall_s, sim_time_s, restart: None, not_restarted: None };
+        self.seen.episodes.push(episode);
+        self.seen.episodes.len() - 1
+    }
+
     fn member(&self, role: Role) -> Option<&Member> {
         self.members.iter().find(|m| m.role == role)
     }
@@ -439,7 +445,9 @@ impl Supervisor {
         for k in 0..self.members.len() {
             let m = &mut self.members[k];
             let Some(child) = &mut m.child else { continue };
-            let Some(exit) = child.try_wait().map_err(|e| fail(m.role.name(), e))? else { continue };
+            let Some(exit) = child.try_wait().map_err(|e| CliError::output(m.role.name(), e))? else {
+                continue;
+            };
             let pid = child.id();
             m.child = None;
             m.exit = Some(exit);
@@ -467,18 +475,13 @@ impl Supervisor {
             let episode = match m.killed_in.take() {
                 Some(e) => e,
                 None => {
-                    let what = format!("{} {pid} ended with {}", m.role.name(), describe(&exit));
-                    self.seen.episodes.push(Episode {
-                        role: m.role,
-                        what,
+                    let (role, generation) = (m.role, m.generation);
+                    self.record(
+                        role,
+                        format!("{} {pid} ended with {}", role.name(), describe(&exit)),
                         pid,
-                        generation: m.generation,
-                        wall_s: wall,
-                        sim_time_s: sim,
-                        restart: None,
-                        not_restarted: None,
-                    });
-                    self.seen.episodes.len() - 1
+                        generation,
+                    )
                 }
             };
             super::note(&format!("gtm fly: {}", self.seen.episodes[episode].what));
@@ -514,22 +517,12 @@ impl Supervisor {
     fn watch_failsafe(&mut self) {
         let Some(since) = self.failsafe_since else { return };
         let (grace, now) = (self.policy.hang_grace, Instant::now());
-        let (wall, sim) = (self.wall(), self.sim_time());
         let Some(k) = self.members.iter().position(|m| m.role == Role::Controller) else { return };
-        let m = &mut self.members[k];
+        let m = &self.members[k];
         if m.restart_at.is_some() || m.gave_up {
             return;
         }
-        let episode = Episode {
-            role: Role::Controller,
-            what: String::new(),
-            pid: m.child.as_ref().map_or(0, Child::id),
-            generation: m.generation,
-            wall_s: wall,
-            sim_time_s: sim,
-            restart: None,
-            not_restarted: None,
-        };
+        let generation = m.generation;
         match &m.child {
             Some(child) if m.killed_in.is_none() => {
                 let due = if m.claimed {
@@ -554,8 +547,9 @@ impl Supervisor {
                     )
                 };
                 signal(child, libc::SIGKILL);
-                self.seen.episodes.push(Episode { what, ..episode });
-                m.killed_in = Some(self.seen.episodes.len() - 1);
+                let pid = child.id();
+                let e = self.record(Role::Controller, what, pid, generation);
+                self.members[k].killed_in = Some(e);
             }
             None if now >= since + grace => {
                 let what = format!(
@@ -563,8 +557,7 @@ impl Supervisor {
                     (now - since).as_secs_f64()
                 );
                 super::note(&format!("gtm fly: {what}"));
-                self.seen.episodes.push(Episode { what, ..episode });
-                let e = self.seen.episodes.len() - 1;
+                let e = self.record(Role::Controller, what, 0, generation);
                 self.schedule_restart(k, e);
             }
             _ => {}
@@ -606,21 +599,11 @@ impl Supervisor {
     /// dropped (a controller ends by itself on the plant's last state); on SIGINT/SIGTERM,
     /// every process is stopped.
     fn stop_all(&mut self, plant_over: bool) {
-        let plant_failed = self.member(Role::Plant).and_then(|m| m.exit).is_some_and(|e| !e.success());
-        if plant_failed {
-            let exit =
-                self.member(Role::Plant).and_then(|m| m.exit).map(|e| describe(&e)).unwrap_or_default();
-            let (wall, sim) = (self.wall(), self.sim_time());
-            self.seen.episodes.push(Episode {
-                role: Role::Plant,
-                what: format!("gtm-plant ended with {exit}"),
-                pid: 0,
-                generation: 1,
-                wall_s: wall,
-                sim_time_s: sim,
-                restart: None,
-                not_restarted: Some("the plant is the flight".into()),
-            });
+        let failed = self.member(Role::Plant).and_then(|m| m.exit).filter(|e| !e.success());
+        let plant_failed = failed.is_some();
+        if let Some(exit) = failed {
+            let e = self.record(Role::Plant, format!("gtm-plant ended with {}", describe(&exit)), 0, 1);
+            self.seen.episodes[e].not_restarted = Some("the plant is the flight".into());
         }
         for m in &mut self.members {
             m.restart_at = None;

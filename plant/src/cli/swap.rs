@@ -34,10 +34,6 @@ pub struct SwapArgs {
     pub timeout_s: f64,
 }
 
-fn fail(what: &str, reason: impl std::fmt::Display) -> CliError {
-    CliError::Output { path: what.to_string(), reason: reason.to_string() }
-}
-
 /// Starts the new controller, waits for it to take authority and then for it to end.
 pub fn run_swap(args: &SwapArgs) -> Result<String, CliError> {
     if !(args.timeout_s.is_finite() && args.timeout_s > 0.0) {
@@ -46,12 +42,12 @@ pub fn run_swap(args: &SwapArgs) -> Result<String, CliError> {
             reason: format!("{}: must be positive", args.timeout_s),
         });
     }
-    let ipc = |e: services::IpcError| fail("iceoryx2", e);
+    let ipc = |e: services::IpcError| CliError::output("iceoryx2", e);
     let node = services::node(&args.prefix, &format!("gtm-swap-{}", std::process::id())).map_err(ipc)?;
     let states = services::plant_state_receiver(&node, false).map_err(ipc)?;
     let before =
         newest_state(&states, Duration::from_secs_f64(args.timeout_s)).map_err(ipc)?.ok_or_else(|| {
-            fail(
+            CliError::output(
                 &args.prefix,
                 format!("no plant state in domain '{}' within {} s", args.prefix, args.timeout_s),
             )
@@ -67,7 +63,7 @@ pub fn run_swap(args: &SwapArgs) -> Result<String, CliError> {
     if let Some(o) = &args.out {
         controller.arg("--out").arg(o);
     }
-    let mut child = controller.spawn().map_err(|e| fail(&exe.display().to_string(), e))?;
+    let mut child = controller.spawn().map_err(|e| CliError::output(&exe.display().to_string(), e))?;
     let mut t = String::new();
     let _ = writeln!(
         t,
@@ -80,13 +76,16 @@ pub fn run_swap(args: &SwapArgs) -> Result<String, CliError> {
     );
     let give_up = Instant::now() + Duration::from_secs_f64(args.timeout_s);
     let handover = loop {
-        if let Some(status) = child.try_wait().map_err(|e| fail("gtm-controller", e))? {
-            return Err(fail("gtm-controller", format!("exited with {status} before taking authority")));
+        if let Some(status) = child.try_wait().map_err(|e| CliError::output("gtm-controller", e))? {
+            return Err(CliError::output(
+                "gtm-controller",
+                format!("exited with {status} before taking authority"),
+            ));
         }
         if Instant::now() > give_up || services::termination_requested() {
             let _ = child.kill();
             let _ = child.wait();
-            return Err(fail(
+            return Err(CliError::output(
                 "gtm swap",
                 format!("controller {id} did not take authority within {} s", args.timeout_s),
             ));
@@ -102,9 +101,9 @@ pub fn run_swap(args: &SwapArgs) -> Result<String, CliError> {
         handover.authority_epoch, handover.header.sim_time_s, handover.header.sequence
     );
     eprint!("{t}");
-    let status = child.wait().map_err(|e| fail("gtm-controller", e))?;
+    let status = child.wait().map_err(|e| CliError::output("gtm-controller", e))?;
     if !status.success() {
-        return Err(fail("gtm-controller", format!("exited with {status}")));
+        return Err(CliError::output("gtm-controller", format!("exited with {status}")));
     }
     Ok(format!("gtm swap: controller {id} ended normally\n"))
 }

@@ -18,6 +18,8 @@ const BUFFERS: usize = 3;
 /// `log.csv`, written behind the loop.
 pub struct LogStream {
     current: Vec<f64>,
+    /// Values per chunk: the rows of [`Self::CHUNK_S`] at the log rate.
+    chunk_len: usize,
     full: Option<Sender<Vec<f64>>>,
     spare: Receiver<Vec<f64>>,
     writer: Option<JoinHandle<Result<(), String>>>,
@@ -28,16 +30,17 @@ impl LogStream {
     /// Simulated time per chunk handed to the writer, s.
     pub const CHUNK_S: f64 = 0.1;
 
-    /// Creates (truncates) `path` with the header `columns` and starts the writer; a chunk
-    /// holds `rows_per_chunk` rows.
-    pub fn create(path: &Path, columns: &[String], rows_per_chunk: usize) -> Result<Self, String> {
+    /// Creates (truncates) `path` with the header `columns` and starts the writer, for rows
+    /// logged at `log_rate_hz` of simulated time.
+    pub fn create(path: &Path, columns: &[String], log_rate_hz: f64) -> Result<Self, String> {
+        let rows_per_chunk = (Self::CHUNK_S * log_rate_hz).ceil().max(1.0) as usize;
         let fail = |e: std::io::Error| format!("{}: {e}", path.display());
         let mut file = std::io::BufWriter::new(std::fs::File::create(path).map_err(fail)?);
         std::io::Write::write_all(&mut file, format!("{}\n", columns.join(",")).as_bytes())
             .and_then(|()| file.flush())
             .map_err(fail)?;
         let width = columns.len();
-        let capacity = width * rows_per_chunk.max(1);
+        let capacity = width * rows_per_chunk;
         let (full_tx, full_rx) = crossbeam_channel::bounded::<Vec<f64>>(BUFFERS);
         let (spare_tx, spare_rx) = crossbeam_channel::bounded::<Vec<f64>>(BUFFERS);
         for _ in 1..BUFFERS {
@@ -69,6 +72,7 @@ impl LogStream {
             .map_err(|e| format!("log writer thread: {e}"))?;
         Ok(Self {
             current: Vec::with_capacity(capacity),
+            chunk_len: capacity,
             full: Some(full_tx),
             spare: spare_rx,
             writer: Some(writer),
@@ -81,10 +85,11 @@ impl LogStream {
         &mut self.current
     }
 
-    /// Hands the rows gathered so far to the writer, when a spare buffer is back (a writer
-    /// that lags keeps the loop's buffer growing instead of blocking it).
+    /// Once a chunk's rows are in, hands them to the writer, when a spare buffer is back (a
+    /// writer that lags keeps the loop's buffer growing instead of blocking it). Call after
+    /// each row.
     pub fn hand_over(&mut self) {
-        if self.current.is_empty() {
+        if self.current.len() < self.chunk_len {
             return;
         }
         let (Some(full), Ok(spare)) = (&self.full, self.spare.try_recv()) else { return };
@@ -118,15 +123,14 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("log.csv");
         let columns: Vec<String> = ["time_s", "x", "y"].iter().map(|s| s.to_string()).collect();
-        let mut stream = LogStream::create(&path, &columns, 4).unwrap();
+        // 4 rows per chunk: 23 rows are five chunks and three rows for the end.
+        let mut stream = LogStream::create(&path, &columns, 40.0).unwrap();
         let mut rows = Vec::new();
         for k in 0..23 {
             let row = [k as f64 * 1e-3, (k as f64).sin(), -1.0 / (k as f64 + 0.5)];
             stream.rows().extend_from_slice(&row);
             rows.push(row.to_vec());
-            if k % 4 == 3 {
-                stream.hand_over();
-            }
+            stream.hand_over();
         }
         stream.finish().unwrap();
         let expected = crate::sim::Log { columns, rows }.to_csv();

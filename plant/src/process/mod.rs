@@ -343,14 +343,13 @@ impl Plant<'_> {
         let log_every = ((options.coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
         let status_every = ((options.coupling_rate_hz / self.runtime.status_rate_hz).round() as u64).max(1);
         let columns = sim::log_columns(model);
-        let chunk_rows = (log_stream::LogStream::CHUNK_S * p.scenario.output.log_rate_hz).ceil() as usize + 1;
+        let log_rate = p.scenario.output.log_rate_hz;
         let mut log = match run.log {
             Some(path) => {
-                Some(log_stream::LogStream::create(path, &columns, chunk_rows).map_err(PlantError::Output)?)
+                Some(log_stream::LogStream::create(path, &columns, log_rate).map_err(PlantError::Output)?)
             }
             None => None,
         };
-        let chunk_len = columns.len() * chunk_rows;
         let mut interrupted = false;
         let mut diverged_at_s = None;
         let timing = self.timing;
@@ -387,9 +386,7 @@ impl Plant<'_> {
             let u = self.apply(command, t);
             if let (Some(log), 0) = (&mut log, k % log_every) {
                 push_log_row(log.rows(), &self.sample, &u);
-                if log.rows().len() >= chunk_len {
-                    log.hand_over();
-                }
+                log.hand_over();
             }
             let integrating = Instant::now();
             integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
