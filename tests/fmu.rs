@@ -7,57 +7,25 @@
 //! fmi2Error with a message through the logger.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
-use system_tests::{json, number, profile_dir, scenario, scratch_dir, Proc};
+use system_tests::{json, number, pack_fmu, run_tool, scenario, scratch_dir, Proc};
 
 fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fmu_check.py")
 }
 
-/// The FMU's shared library as cargo left it (uplifted beside the binaries, or in deps/).
-fn library() -> PathBuf {
-    let dir = profile_dir();
-    [dir.join("libgtm_fmu.so"), dir.join("deps/libgtm_fmu.so")]
-        .into_iter()
-        .find(|p| p.is_file())
-        .expect("libgtm_fmu.so: run the tests with `cargo test --release --workspace`")
-}
-
-fn run(what: &str, args: &[&str]) {
-    let out = Command::new(args[0]).args(&args[1..]).output().unwrap_or_else(|e| panic!("{what}: {e}"));
-    assert!(
-        out.status.success(),
-        "{what}: {}\n{}\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    print!("{}", String::from_utf8_lossy(&out.stdout));
-}
-
 /// The FMI versions packed.
 const VERSIONS: [&str; 2] = ["2", "3"];
-
-/// Packs the FMU of FMI `version` into `dir`.
-fn pack(dir: &Path, version: &str) -> PathBuf {
-    let fmu = dir.join(format!("gtm_fmi{version}.fmu"));
-    let lib = library();
-    let args = ["fmu", "--fmi", version, "--out", fmu.to_str().unwrap(), "--library", lib.to_str().unwrap()];
-    let (status, stderr) = Proc::spawn("gtm", &args).finish(Duration::from_secs(60));
-    assert!(status.success(), "gtm fmu: {status}: {stderr}");
-    fmu
-}
 
 #[test]
 fn fmpy_validates_the_fmu_and_runs_it() {
     let dir = scratch_dir("fmu_validate");
     for version in VERSIONS {
-        let fmu = pack(&dir, version);
+        let fmu = pack_fmu(&dir, version);
         let (f, out) = (fmu.to_str().unwrap(), dir.join(format!("validate{version}.json")));
-        run("fmpy validate", &["python3", "-m", "fmpy", "validate", f]);
-        run(
+        run_tool("fmpy validate", &["python3", "-m", "fmpy", "validate", f]);
+        run_tool(
             "fmu_check.py validate",
             &["python3", script().to_str().unwrap(), "validate", f, out.to_str().unwrap()],
         );
@@ -102,7 +70,7 @@ plots = false
     assert!(status.success(), "gtm sim: {status}: {stderr}");
     let log = sim_out.join("log.csv");
     for version in VERSIONS {
-        let fmu = pack(&dir, version);
+        let fmu = pack_fmu(&dir, version);
         let out = dir.join(format!("doublet{version}.json"));
         let check = script();
         let args = [
@@ -112,7 +80,7 @@ plots = false
             log.to_str().unwrap(),
             out.to_str().unwrap(),
         ];
-        run("fmu_check.py doublet", &[&["python3"][..], &args].concat());
+        run_tool("fmu_check.py doublet", &[&["python3"][..], &args].concat());
         let r = json(&out);
         println!(
             "FMI {version}: {} communication points, {} outputs compared: largest difference {} (single), {} (after reset), {} (side by side) of the output's peak; trim instance drifted {} rad",

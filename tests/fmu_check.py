@@ -3,6 +3,7 @@
 
   fmu_check.py validate FMU OUT.json
   fmu_check.py doublet FMU REFERENCE_LOG.csv OUT.json
+  fmu_check.py record FMU OUT.csv
 
 FMU is an FMI 2.0 or 3.0 co-simulation FMU (the version is read from its description).
 
@@ -12,6 +13,11 @@ trim, held over each communication step) at variable communication steps, and co
 output at every communication point with the row of the reference log at that time. It also
 runs two instances side by side, resets one and flies it again, and makes the calls the FMU
 must refuse. The figures go to OUT.json.
+
+`record` flies one instance through the same doublet at fixed 20 ms communication steps for
+2 s and writes every output at every communication point, each value in Python's shortest
+round-trip form (so equal files mean bit-identical outputs), for the golden-output test
+(tests/golden.rs).
 """
 import json
 import sys
@@ -238,6 +244,22 @@ def doublet_mode(path, reference, out):
         json.dump(result, f, indent=1)
 
 
+def record_mode(path, out):
+    fmu = Fmu(path)
+    slave = fmu.instance("record", [])
+    fmu.initialize(slave)
+    with open(out, "w") as f:
+        f.write(",".join(["time_ms"] + fmu.outputs) + "\n")
+        for t_ms in range(0, 2000 + 1, 20):
+            t = t_ms * H
+            slave.set_real([fmu.vr["delta_elevator_rad"]], [doublet(t)])
+            f.write(",".join([str(t_ms)] + [repr(float(v)) for v in slave.get_real(fmu.out_vr)]) + "\n")
+            if t_ms < 2000:
+                slave.doStep(currentCommunicationPoint=t, communicationStepSize=20 * H)
+    slave.terminate()
+    slave.freeInstance()
+
+
 def main():
     mode = sys.argv[1]
     if mode == "validate":
@@ -249,6 +271,8 @@ def main():
                        "theta_start": float(r["theta_rad"][0]), "theta_end": float(r["theta_rad"][-1])}, f)
     elif mode == "doublet":
         doublet_mode(sys.argv[2], sys.argv[3], sys.argv[4])
+    elif mode == "record":
+        record_mode(sys.argv[2], sys.argv[3])
     else:
         raise SystemExit(f"unknown mode {mode}")
 

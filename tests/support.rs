@@ -206,3 +206,36 @@ impl Watch {
 pub fn assert_rows_1ms_apart(time: &[f64]) {
     assert!(time.windows(2).all(|w| ((w[1] - w[0]) - 1e-3).abs() < 1e-9), "a gap in the log");
 }
+
+/// The FMU's shared library as cargo left it (uplifted beside the binaries, or in deps/).
+pub fn fmu_library() -> PathBuf {
+    let dir = profile_dir();
+    [dir.join("libgtm_fmu.so"), dir.join("deps/libgtm_fmu.so")]
+        .into_iter()
+        .find(|p| p.is_file())
+        .expect("libgtm_fmu.so: run the tests with `cargo test --release --workspace`")
+}
+
+/// Packs the FMU of FMI `version` ("2" or "3") into `dir` with `gtm fmu`.
+pub fn pack_fmu(dir: &Path, version: &str) -> PathBuf {
+    let fmu = dir.join(format!("gtm_fmi{version}.fmu"));
+    let lib = fmu_library();
+    let args = ["fmu", "--fmi", version, "--out", fmu.to_str().unwrap(), "--library", lib.to_str().unwrap()];
+    let (status, stderr) = Proc::spawn("gtm", &args).finish(Duration::from_secs(60));
+    assert!(status.success(), "gtm fmu: {status}: {stderr}");
+    fmu
+}
+
+/// Runs a tool outside the workspace (`args[0]`, e.g. python3) to its end; it must succeed.
+/// Its stdout is printed.
+pub fn run_tool(what: &str, args: &[&str]) {
+    let out = Command::new(args[0]).args(&args[1..]).output().unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(
+        out.status.success(),
+        "{what}: {}\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    print!("{}", String::from_utf8_lossy(&out.stdout));
+}
