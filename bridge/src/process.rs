@@ -21,10 +21,11 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use mavlink::dialects::common::{MavMessage, MavResult};
 use mavlink::Message;
-use plant::process::{command_ranges, load_flight};
+use schemas::config::ProcessSections;
 use schemas::config::{BridgeConfig, Law};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
+use schemas::summary::BridgeSummary;
 use schemas::wire::{PlantState, PlantStatus};
 
 use crate::commands::{Outcome, SetpointWriter};
@@ -98,13 +99,15 @@ impl From<IpcError> for BridgeError {
 
 /// Parses the arguments and runs the bridge.
 pub fn main() -> ExitCode {
-    plant::cli::process_main::<BridgeArgs, _>("gtm-bridge", run)
+    gtm_runtime::process_main::<BridgeArgs, _>("gtm-bridge", run)
 }
 
 /// The configuration in force: the scenario's `[bridge]` with the command line's overrides.
 pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]), BridgeError> {
-    let (scenario, _, _) =
-        load_flight(args.scenario.as_deref(), None).map_err(|e| BridgeError::Setup(e.to_string()))?;
+    let scenario = match &args.scenario {
+        Some(path) => ProcessSections::from_file(path).map_err(BridgeError::Setup)?,
+        None => ProcessSections::default(),
+    };
     let mut config = scenario.bridge.clone();
     if let Some(g) = &args.gcs {
         config.gcs = g.clone();
@@ -121,7 +124,7 @@ pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]),
         config.signing_key = Some(text.trim().to_string());
     }
     config.validate().map_err(|e| BridgeError::Setup(format!("bridge configuration: {e}")))?;
-    Ok((config, command_ranges(&scenario.plant)))
+    Ok((config, scenario.plant.command_limits().ranges()))
 }
 
 /// Runs the bridge until SIGINT or SIGTERM.
@@ -151,9 +154,8 @@ pub fn run(args: &BridgeArgs) -> Result<(), BridgeError> {
     let mut bridge = Bridge::new(&args.prefix, config, ranges, key, socket, gcs)?;
     bridge.fly()?;
     if let Some(dir) = &args.out {
-        let path = dir.join("bridge_summary.json");
-        let text = serde_json::to_string_pretty(&bridge.summary(local)).unwrap_or_default() + "\n";
-        std::fs::write(&path, text).map_err(|e| BridgeError::Setup(format!("{}: {e}", path.display())))?;
+        gtm_runtime::write_json(&dir.join("bridge_summary.json"), &bridge.summary(local))
+            .map_err(BridgeError::Setup)?;
     }
     Ok(())
 }
@@ -435,27 +437,26 @@ impl Bridge {
         }
     }
 
-    fn summary(&self, local: SocketAddr) -> serde_json::Value {
+    fn summary(&self, local: SocketAddr) -> BridgeSummary {
         let c = &self.counters;
-        let defects: serde_json::Map<String, serde_json::Value> =
-            c.defects.counts().map(|(k, n)| (k.to_string(), n.into())).collect();
-        serde_json::json!({
-            "local": local.to_string(),
-            "gcs": self.gcs.to_string(),
-            "system_id": self.config.system_id,
-            "signed": self.reader.signing().is_some(),
-            "states": c.states,
-            "bad_states": c.bad_states,
-            "sent": c.sent,
-            "send_errors": c.send_errors,
-            "datagrams": c.datagrams,
-            "received": c.received,
-            "defects": defects,
-            "defects_total": c.defects.total(),
-            "acks": c.acks,
-            "refused": c.refused,
-            "profiles_published": c.profiles,
-            "cpu": schemas::timing::cpu_usage().share(self.started.elapsed().as_secs_f64()),
-        })
+        let named = |m: &BTreeMap<&'static str, u64>| m.iter().map(|(k, n)| (k.to_string(), *n)).collect();
+        BridgeSummary {
+            local: local.to_string(),
+            gcs: self.gcs.to_string(),
+            system_id: self.config.system_id,
+            signed: self.reader.signing().is_some(),
+            states: c.states,
+            bad_states: c.bad_states,
+            sent: named(&c.sent),
+            send_errors: c.send_errors,
+            datagrams: c.datagrams,
+            received: named(&c.received),
+            defects: c.defects.counts().map(|(k, n)| (k.to_string(), n)).collect(),
+            defects_total: c.defects.total(),
+            acks: c.acks.clone(),
+            refused: named(&c.refused),
+            profiles_published: c.profiles,
+            cpu: schemas::timing::cpu_usage().share(self.started.elapsed().as_secs_f64()),
+        }
     }
 }

@@ -233,3 +233,57 @@ pub fn margin_sweep(
     }
     Ok(cells)
 }
+
+/// Γ of the margin study (the default Γ is 0.25).
+pub const STUDY_GAMMAS: [f64; 4] = [0.25, 1.0, 4.0, 16.0];
+/// ν of the margin study.
+pub const STUDY_NUS: [f64; 3] = [0.1, 0.5, 2.0];
+/// Largest delay the study looks for, s.
+pub const STUDY_MAX_DELAY_S: f64 = 0.4;
+
+/// The trial of a margin study, as reported.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct StudyTrial {
+    /// Control effectiveness per control.
+    pub effectiveness: [f64; INPUTS],
+    /// Flight time, s.
+    pub duration_s: f64,
+    /// Pitch doublet amplitude, rad.
+    pub pitch_doublet_rad: f64,
+    /// Largest delay looked for, s.
+    pub max_delay_s: f64,
+}
+
+/// The time-delay margins of the baseline, MRAC and OCM over [`STUDY_GAMMAS`] × [`STUDY_NUS`]
+/// on the default [`LinearTrial`] (elevator effectiveness halved): what `gtm compare` tables
+/// and `gtm-controller --margins` writes.
+#[derive(Clone, Debug, Serialize)]
+pub struct MarginStudy {
+    /// The trial.
+    pub trial: StudyTrial,
+    /// The adaptive parameter bound.
+    pub theta_max: f64,
+    /// The adaptive input filter, Hz.
+    pub filter_hz: f64,
+    /// The cells, baseline first.
+    pub cells: Vec<MarginCell>,
+}
+
+impl MarginStudy {
+    /// Runs the study on `design` with the other adaptive settings of `base`.
+    pub fn run(design: &BaselineDesign, base: &AdaptiveConfig) -> Result<Self, DesignError> {
+        let trial = LinearTrial::default();
+        let cells = margin_sweep(design, base, &trial, &STUDY_GAMMAS, &STUDY_NUS, STUDY_MAX_DELAY_S)?;
+        Ok(Self {
+            trial: StudyTrial {
+                effectiveness: trial.effectiveness,
+                duration_s: trial.duration_s,
+                pitch_doublet_rad: trial.pitch_doublet_rad,
+                max_delay_s: STUDY_MAX_DELAY_S,
+            },
+            theta_max: base.theta_max,
+            filter_hz: base.filter_hz,
+            cells,
+        })
+    }
+}

@@ -2,8 +2,6 @@
 //! by the controller process and by batch runs alike, and compared across laws by
 //! `gtm compare`.
 
-use serde::Serialize;
-
 use crate::adaptive::RIGID_STATES;
 use crate::baseline::INPUTS;
 
@@ -30,7 +28,7 @@ pub struct MetricsSample<'a> {
 }
 
 /// The accumulated figures.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default)]
 pub struct Metrics {
     /// Simulated time covered, s.
     pub duration_s: f64,
@@ -58,21 +56,34 @@ pub struct Metrics {
     pub parameter_norm_peak: f64,
     /// ‖Θ‖ at the end.
     pub parameter_norm_final: f64,
-    #[serde(skip)]
     last: Option<(f64, [f64; INPUTS])>,
-    #[serde(skip)]
     first_moment: [f64; 2],
-    #[serde(skip)]
     first_modal: [f64; 8],
-    #[serde(skip)]
     moment_square: [f64; 2],
-    #[serde(skip)]
     modal_square: f64,
-    #[serde(skip)]
     rate_square: f64,
 }
 
 impl Metrics {
+    /// The figures as the summary carries them.
+    pub fn summary(&self) -> schemas::summary::FlightMetrics {
+        schemas::summary::FlightMetrics {
+            duration_s: self.duration_s,
+            pitch_ise: self.pitch_ise,
+            bank_ise: self.bank_ise,
+            pitch_rate_ise: self.pitch_rate_ise,
+            pitch_peak_error: self.pitch_peak_error,
+            bank_peak_error: self.bank_peak_error,
+            control_rate_integral: self.control_rate_integral,
+            wing_root_moment_peak_nm: self.wing_root_moment_peak_nm,
+            wing_root_moment_rms_nm: self.wing_root_moment_rms_nm,
+            modal_amplitude_rms: self.modal_amplitude_rms,
+            modal_rate_rms: self.modal_rate_rms,
+            parameter_norm_peak: self.parameter_norm_peak,
+            parameter_norm_final: self.parameter_norm_final,
+        }
+    }
+
     /// Adds one sample; the interval since the previous sample weighs it (the first weighs 0).
     pub fn record(&mut self, s: &MetricsSample) {
         let modes = s.modal_amplitude.len().min(self.first_modal.len());

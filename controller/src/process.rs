@@ -22,12 +22,13 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use gtm_runtime::Latency;
 use plant::dynamics::Controls;
-use plant::process::load_flight;
-use plant::process::stats::Latency;
+use plant::sim::scenario::{load_flight, Scenario};
 use schemas::config::Law;
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
+use schemas::summary::{self, AgeUs, ControllerSummary, Tracking};
 use schemas::wire::{controller_state, plant_flags, Command, ControllerStatus, PlantState, ReferenceProfile};
 
 use crate::adaptive::FlightLaw;
@@ -118,7 +119,7 @@ impl From<IpcError> for ControllerError {
 
 /// Parses the arguments and runs the controller.
 pub fn main() -> ExitCode {
-    plant::cli::process_main::<ControllerArgs, _>("gtm-controller", run)
+    gtm_runtime::process_main::<ControllerArgs, _>("gtm-controller", run)
 }
 
 /// Why the answering loop ended.
@@ -222,20 +223,8 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
         return Err(ControllerError::Setup("--log-every 0: must be at least 1".into()));
     }
     let started = Instant::now();
-    let data = plant::data::AircraftData::from_file_or_gtm(scenario.model.data.as_deref())
-        .map_err(|e| ControllerError::Setup(format!("{source}: {e}")))?;
-    let wings = wing_beams(&data).map_err(|e| ControllerError::Setup(format!("{source}: {e}")))?;
-    let dt = 1.0 / scenario.integrator.coupling_rate_hz;
-    let design = crate::BaselineDesign::from_data(
-        data,
-        scenario.model.n,
-        scenario.controller.reduced_modes,
-        scenario.trim.mach,
-        scenario.trim.altitude_m,
-        dt,
-        BaselineWeights::default(),
-    )
-    .map_err(|e| ControllerError::Setup(format!("{source}: design of the {} law: {e}", law.name())))?;
+    let (design, wings) = design_of(&scenario)
+        .map_err(|e| ControllerError::Setup(format!("{source}: {} law: {e}", law.name())))?;
     if let Some(path) = &args.margins {
         return write_margins(path, &design, &scenario.controller.adaptive);
     }
@@ -249,11 +238,7 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     }
     let mut flight_law = FlightLaw::new(design, law, &scenario.controller.adaptive)
         .map_err(|e| ControllerError::Setup(format!("{source}: design of the {} law: {e}", law.name())))?;
-    if let Some(priority) = args.rt_priority {
-        if let Err(e) = schemas::request_realtime_priority(priority) {
-            eprintln!("gtm-controller {id}: {e}; running at normal priority");
-        }
-    }
+    gtm_runtime::request_priority(&format!("gtm-controller {id}"), args.rt_priority);
     let reference_wait = args.reference_wait.unwrap_or(scenario.controller.reference_wait_s);
     if !(reference_wait.is_finite() && (0.0..=60.0).contains(&reference_wait)) {
         return Err(ControllerError::Setup(format!("--reference-wait {reference_wait}: must be 0 to 60 s")));
@@ -275,35 +260,14 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     Ok(())
 }
 
-/// Γ of the margin sweep (the default Γ is 0.25).
-const MARGIN_GAMMAS: [f64; 4] = [0.25, 1.0, 4.0, 16.0];
-/// ν of the margin sweep.
-const MARGIN_NUS: [f64; 3] = [0.1, 0.5, 2.0];
-/// Largest delay the sweep looks for, s.
-const MARGIN_MAX_DELAY_S: f64 = 0.4;
-
 fn write_margins(
     path: &Path,
     design: &crate::BaselineDesign,
     config: &schemas::config::AdaptiveConfig,
 ) -> Result<(), ControllerError> {
-    let trial = crate::margins::LinearTrial::default();
-    let cells =
-        crate::margins::margin_sweep(design, config, &trial, &MARGIN_GAMMAS, &MARGIN_NUS, MARGIN_MAX_DELAY_S)
-            .map_err(|e| ControllerError::Setup(format!("margin sweep: {e}")))?;
-    let json = serde_json::json!({
-        "trial": {
-            "effectiveness": trial.effectiveness,
-            "duration_s": trial.duration_s,
-            "pitch_doublet_rad": trial.pitch_doublet_rad,
-            "max_delay_s": MARGIN_MAX_DELAY_S,
-        },
-        "theta_max": config.theta_max,
-        "filter_hz": config.filter_hz,
-        "cells": cells,
-    });
-    let text = serde_json::to_string_pretty(&json).unwrap_or_default() + "\n";
-    std::fs::write(path, text).map_err(|e| ControllerError::Output(format!("{}: {e}", path.display())))
+    let study = crate::margins::MarginStudy::run(design, config)
+        .map_err(|e| ControllerError::Setup(format!("margin sweep: {e}")))?;
+    gtm_runtime::write_json(path, &study).map_err(ControllerError::Output)
 }
 
 /// The process's ports.
@@ -316,6 +280,26 @@ struct Ports {
 
 /// The beam indices of the scored wings ([`WING_COMPONENTS`]) in the data's component order
 /// (the order of the state sample's beams).
+/// The baseline design of a flight scenario (its data set, model order, reduced modes, trim
+/// and coupling period, the default weights; docs/model.md §9), with the indices of its two
+/// wing beams.
+pub fn design_of(scenario: &Scenario) -> Result<(crate::BaselineDesign, [usize; 2]), String> {
+    let data = plant::data::AircraftData::from_file_or_gtm(scenario.model.data.as_deref())
+        .map_err(|e| e.to_string())?;
+    let wings = wing_beams(&data)?;
+    let design = crate::BaselineDesign::from_data(
+        data,
+        scenario.model.n,
+        scenario.controller.reduced_modes,
+        scenario.trim.mach,
+        scenario.trim.altitude_m,
+        1.0 / scenario.integrator.coupling_rate_hz,
+        BaselineWeights::default(),
+    )
+    .map_err(|e| format!("design: {e}"))?;
+    Ok((design, wings))
+}
+
 fn wing_beams(data: &plant::data::AircraftData) -> Result<[usize; 2], String> {
     let mut beams = [0; 2];
     for (slot, name) in beams.iter_mut().zip(WING_COMPONENTS) {
@@ -791,37 +775,37 @@ fn print_report(id: u32, r: &ControllerReport) {
     );
 }
 
-/// The report as JSON (`controller_summary.json`).
-pub fn summary_json(r: &ControllerReport) -> serde_json::Value {
+/// The report's summary (`controller_summary.json`).
+pub fn summary(r: &ControllerReport) -> ControllerSummary {
     let t = r.sim_time_s.max(1e-9);
-    let [a, b, c] = r.state_age.quantiles();
-    let state_age = serde_json::json!({
-        "p50": a as f64 / 1e3, "p99": b as f64 / 1e3, "p999": c as f64 / 1e3, "samples": r.state_age.len()
-    });
-    let rms: Vec<f64> = r.integral_squared_error.iter().map(|e| (e / t).sqrt()).collect();
-    serde_json::json!({
-        "ending": format!("{:?}", r.ending.unwrap_or(Ending::Signal)),
-        "sim_time_s": r.sim_time_s,
-        "commands_sent": r.commands_sent,
-        "states_received": r.states_received,
-        "bad_states": r.bad_states,
-        "bad_profiles": r.bad_profiles,
-        "profiles": r.profiles,
-        "law_errors": r.law_errors,
-        "plant_restarts": r.plant_restarts,
-        "tracking": {
-            "quantities": ["theta_rad", "phi_rad", "airspeed_m_s", "altitude_m", "phi_vs_shaped_command_rad"],
-            "integral_squared_error": r.integral_squared_error,
-            "rms_error": rms,
-            "peak_error": r.peak_error,
+    let [p50, p99, p999] = r.state_age.quantiles().map(|q| q as f64 / 1e3);
+    ControllerSummary {
+        ending: format!("{:?}", r.ending.unwrap_or(Ending::Signal)),
+        sim_time_s: r.sim_time_s,
+        commands_sent: r.commands_sent,
+        states_received: r.states_received,
+        bad_states: r.bad_states,
+        bad_profiles: r.bad_profiles,
+        profiles: r.profiles,
+        law_errors: r.law_errors,
+        plant_restarts: r.plant_restarts,
+        tracking: Tracking {
+            quantities: Tracking::QUANTITIES.map(String::from).to_vec(),
+            integral_squared_error: r.integral_squared_error,
+            rms_error: r.integral_squared_error.map(|e| (e / t).sqrt()),
+            peak_error: r.peak_error,
         },
-        "law": r.law.map(Law::name),
-        "metrics": r.metrics,
-        "state_age_us": state_age,
-        "waiting": {"state_lead_s": r.waiting[0], "state_poll_s": r.waiting[1], "answer_delay_s": r.waiting[2]},
-        "cpu": r.cpu.share(r.wall_s),
-        "poll_back_offs": r.poll_back_offs,
-    })
+        law: r.law.map(|l| l.name().to_string()),
+        metrics: r.metrics.summary(),
+        state_age_us: AgeUs { p50, p99, p999, samples: r.state_age.len() },
+        waiting: summary::Waiting {
+            state_lead_s: r.waiting[0],
+            state_poll_s: r.waiting[1],
+            answer_delay_s: r.waiting[2],
+        },
+        cpu: r.cpu.share(r.wall_s),
+        poll_back_offs: r.poll_back_offs,
+    }
 }
 
 fn write_outputs(out: &Path, r: &ControllerReport) -> Result<(), ControllerError> {
@@ -833,7 +817,6 @@ fn write_outputs(out: &Path, r: &ControllerReport) -> Result<(), ControllerError
     };
     let path = out.join("controller.csv");
     std::fs::write(&path, log.to_csv()).map_err(|e| fail(e, &path))?;
-    let path = out.join("controller_summary.json");
-    let text = serde_json::to_string_pretty(&summary_json(r)).unwrap_or_default() + "\n";
-    std::fs::write(&path, text).map_err(|e| fail(e, &path))
+    gtm_runtime::write_json(&out.join("controller_summary.json"), &summary(r))
+        .map_err(ControllerError::Output)
 }

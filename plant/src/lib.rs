@@ -9,10 +9,8 @@
 
 pub mod aero;
 pub mod atmosphere;
-pub mod cli;
 pub mod data;
 pub mod dynamics;
-pub mod fmi;
 pub mod frames;
 pub mod integrate;
 pub mod linalg;
@@ -20,8 +18,6 @@ pub mod linear;
 pub mod modal;
 pub mod model;
 pub mod paper;
-pub mod plot;
-pub mod process;
 pub mod sample;
 pub mod sim;
 pub mod structure;

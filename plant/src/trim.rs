@@ -280,7 +280,7 @@ fn finish(
     limits: &ControlLimits,
 ) -> Result<Trim, TrimError> {
     let (state, controls) = flight.state(&z);
-    if let Some((control, value, range)) = limits.violation(&controls) {
+    if let Some((control, value, range)) = limits.violation(controls.to_array()) {
         return Err(TrimError::OutsideLimits { control, value, range });
     }
     force_balance(flight.model, &state, &controls, env, 0.0, scratch)?;

@@ -14,10 +14,15 @@ pub enum FailsafeHold {
     Last,
 }
 
-/// Admissible command ranges, [min, max] per control.
+/// The controls' names in their order u = [F_e, δa, δe, δr] (wire, logs, ranges).
+pub const CONTROL_NAMES: [&str; 4] = ["thrust_n", "aileron_rad", "elevator_rad", "rudder_rad"];
+
+/// Admissible ranges of the controls, [min, max] each: the plant's clamp, the trim's bounds
+/// and the controllers' saturation, and `[plant.limits]` in a scenario. The defaults are those
+/// of a 757-class twin.
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct CommandLimits {
+pub struct ControlLimits {
     /// Total thrust, N.
     pub thrust_n: [f64; 2],
     /// Aileron, rad.
@@ -28,10 +33,32 @@ pub struct CommandLimits {
     pub rudder_rad: [f64; 2],
 }
 
-impl CommandLimits {
+impl Default for ControlLimits {
+    fn default() -> Self {
+        let surface = 25f64.to_radians();
+        Self {
+            thrust_n: [0.0, 380_000.0],
+            aileron_rad: [-surface, surface],
+            elevator_rad: [-surface, surface],
+            rudder_rad: [-30f64.to_radians(), 30f64.to_radians()],
+        }
+    }
+}
+
+impl ControlLimits {
     /// The ranges in control order [F_e, δa, δe, δr].
     pub fn ranges(&self) -> [[f64; 2]; 4] {
         [self.thrust_n, self.aileron_rad, self.elevator_rad, self.rudder_rad]
+    }
+
+    /// The first of `u` (control order) outside its range: (name, value, [min, max]).
+    pub fn violation(&self, u: [f64; 4]) -> Option<(&'static str, f64, [f64; 2])> {
+        CONTROL_NAMES
+            .iter()
+            .zip(u)
+            .zip(self.ranges())
+            .find(|((_, value), [lo, hi])| !(lo..=hi).contains(&value))
+            .map(|((name, value), range)| (*name, value, range))
     }
 }
 
@@ -48,8 +75,8 @@ pub struct PlantRuntime {
     pub failsafe_hold: FailsafeHold,
     /// Status publication rate, Hz.
     pub status_rate_hz: f64,
-    /// Command limits; the model's control limits when absent.
-    pub limits: Option<CommandLimits>,
+    /// Command limits; [`ControlLimits::default`] when absent.
+    pub limits: Option<ControlLimits>,
     /// Real time: the answer to a state is in time when it arrives within this long after the
     /// state's deadline; the next step is integrated then at the latest, with the freshest
     /// valid command, s (half a period when absent; less than a period).
@@ -149,6 +176,11 @@ impl PlantRuntime {
         Ok(())
     }
 
+    /// The admissible command ranges: `[plant.limits]`, or the defaults.
+    pub fn command_limits(&self) -> ControlLimits {
+        self.limits.unwrap_or_default()
+    }
+
     /// Checks the ranges; the error names the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("plant.failsafe_timeout_s", self.failsafe_timeout_s, 10.0)?;
@@ -160,8 +192,7 @@ impl PlantRuntime {
         within("plant.publish_lead_s", self.publish_lead_s, 0.0, 0.01)?;
         within("plant.command_poll_s", self.command_poll_s, 0.0, 0.01)?;
         if let Some(l) = &self.limits {
-            let names = ["thrust_n", "aileron_rad", "elevator_rad", "rudder_rad"];
-            for (name, [lo, hi]) in names.iter().zip(l.ranges()) {
+            for (name, [lo, hi]) in CONTROL_NAMES.iter().zip(l.ranges()) {
                 if !(lo.is_finite() && hi.is_finite() && lo < hi) {
                     return Err(refuse(
                         &format!("plant.limits.{name}"),
@@ -496,4 +527,40 @@ pub fn signing_key(hex: &str) -> Result<[u8; 32], String> {
         *byte = u8::from_str_radix(pair, 16).map_err(|_| format!("'{pair}' at {}: not hex digits", 2 * k))?;
     }
     Ok(key)
+}
+
+/// The closed-loop sections of a flight scenario, `[plant]`, `[controller]` and `[bridge]`,
+/// read without the model library by a process that needs only them (`gtm-bridge`); the
+/// other sections are left to the plant, which reads and checks the whole file.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+pub struct ProcessSections {
+    /// `[plant]`.
+    #[serde(default)]
+    pub plant: PlantRuntime,
+    /// `[controller]`.
+    #[serde(default)]
+    pub controller: ControllerRuntime,
+    /// `[bridge]`.
+    #[serde(default)]
+    pub bridge: BridgeConfig,
+}
+
+impl ProcessSections {
+    /// Reads the sections from a scenario file and checks them; the error names the file
+    /// and the field.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, String> {
+        let source = path.display();
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{source}: {e}"))?;
+        let sections: Self = toml::from_str(&text)
+            .map_err(|e| format!("{source}: {}", e.to_string().trim().replace('\n', " ")))?;
+        sections.validate().map_err(|e| format!("{source}: {e}"))?;
+        Ok(sections)
+    }
+
+    /// Checks each section's ranges.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.plant.validate()?;
+        self.controller.validate()?;
+        self.bridge.validate()
+    }
 }

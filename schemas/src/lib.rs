@@ -1,10 +1,16 @@
 //! What the GTM co-simulation's processes agree on: the fixed-layout wire types, the iceoryx2
 //! services with their QoS, the checks every received sample passes, and the runtime
 //! configuration shared by the plant and the controllers (docs/runtime.md).
+//!
+//! The iceoryx2 side (the services, and the `ZeroCopySend` marking of the wire types) is the
+//! `ipc` feature: the process crates turn it on; the model library and the FMU, which only
+//! read the layouts and the configuration, do without shared memory.
 
 pub mod check;
 pub mod config;
+#[cfg(feature = "ipc")]
 pub mod services;
+pub mod summary;
 pub mod timing;
 pub mod wire;
 

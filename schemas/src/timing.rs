@@ -314,7 +314,8 @@ pub struct CpuUsage {
 }
 
 /// A process's CPU time against the wall time it ran, for its summary.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CpuShare {
     /// User and system time, s.
     pub process_s: f64,
@@ -327,7 +328,8 @@ pub struct CpuShare {
 }
 
 /// One thread's CPU time.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ThreadShare {
     /// User and system time, s.
     pub cpu_s: f64,

@@ -7,6 +7,7 @@
 //!
 //! Units are SI; angles in radians; controls in the order u = [F_e (N), δa, δe, δr (rad)].
 
+#[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The schema version carried in every type name.
@@ -23,8 +24,8 @@ pub const MAX_SETPOINTS: usize = 32;
 
 /// What every sample starts with: the sender's sequence number (from 1), its monotonic clock
 /// (CLOCK_MONOTONIC, ns) when it sent, and the simulation time the sample refers to.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.SampleHeader.v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.SampleHeader.v2"))]
 #[repr(C)]
 pub struct SampleHeader {
     /// Sequence number, counting from 1 per publisher.
@@ -46,8 +47,8 @@ pub mod plant_flags {
 }
 
 /// The plant's state after a step: what a controller and a ground station need.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("gtm.PlantState.v2")]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.PlantState.v2"))]
 #[repr(C)]
 pub struct PlantState {
     /// Sequence = step index + 1; `sim_time_s` = time of this state.
@@ -151,8 +152,8 @@ impl Default for PlantState {
 }
 
 /// A controller's command, answering one state sample.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.Command.v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.Command.v2"))]
 #[repr(C)]
 pub struct Command {
     /// The controller's sequence; `sim_time_s` = time of the answered state.
@@ -204,8 +205,8 @@ pub mod reject {
 pub type Quantiles = [u64; 3];
 
 /// The plant's running statistics, published at a low rate and at the end.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.PlantStatus.v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.PlantStatus.v2"))]
 #[repr(C)]
 pub struct PlantStatus {
     /// Status sequence; `sim_time_s` = current simulation time.
@@ -263,8 +264,8 @@ pub mod controller_state {
 }
 
 /// A controller's status.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.ControllerStatus.v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.ControllerStatus.v2"))]
 #[repr(C)]
 pub struct ControllerStatus {
     /// Status sequence; `sim_time_s` of the last answered state.
@@ -289,8 +290,8 @@ pub struct ControllerStatus {
 
 /// One point of a reference profile: from `time_s`, the setpoint moves linearly over `ramp_s`
 /// from the previous point's values to these (a step when `ramp_s` = 0).
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.SetpointPoint.v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.SetpointPoint.v2"))]
 #[repr(C)]
 pub struct SetpointPoint {
     /// Simulation time the change starts, s.
@@ -309,8 +310,8 @@ pub struct SetpointPoint {
 
 /// The reference the controller tracks, as a time profile (the newest profile replaces the
 /// previous one); deterministic in lockstep since it is a function of simulation time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("gtm.ReferenceProfile.v2")]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.ReferenceProfile.v2"))]
 #[repr(C)]
 pub struct ReferenceProfile {
     /// Profile sequence.

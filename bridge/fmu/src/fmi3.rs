@@ -102,7 +102,7 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         let refuse = |why: String| {
             refuse_instantiation(log, environment, &format!("fmi3InstantiateCoSimulation: {why}"))
         };
-        let expected = plant::fmi::guid();
+        let expected = crate::description::guid();
         if token != Some(expected.as_str()) {
             return refuse(format!("instantiation token {token:?} is not this FMU's {expected}"));
         }

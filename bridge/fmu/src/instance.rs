@@ -12,9 +12,9 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use crate::description::{self as fmi, vr};
 use nalgebra::{DMatrix, DVector};
 use plant::dynamics::{outputs, Controls, Scratch};
-use plant::fmi::{self, vr};
 use plant::integrate::{Handoff, MultiRate, MultiRateOptions};
 use plant::modal::vacuum_modes;
 use plant::sim::{self, scenario::Scenario, Prepared};

@@ -5,15 +5,18 @@
 //! one checks its pointers, runs inside `catch_unwind` (a panic is reported as fmi2Fatal, never
 //! unwinds into the importer) and reports every refused call through the importer's logger
 //! with the instance name. The behaviour lives in [`instance`]; the variables and
-//! `modelDescription.xml` in `plant::fmi`; `gtm fmu --out gtm.fmu` packs the archive.
+//! `modelDescription.xml` in [`description`]; the archive in [`package`] (`gtm fmu --out gtm.fmu`).
 //!
 //! Not supported, and said so in `modelDescription.xml` (the calls return fmi2Error): FMU
 //! state get/set and serialization, directional derivatives, input derivatives (no
 //! interpolation of inputs; they are held over each step), output derivatives, asynchronous
 //! steps (fmi2CancelStep, fmi2GetStatus…). Boolean variables: there are none.
 
+pub mod description;
 pub mod fmi3;
 pub mod instance;
+pub mod package;
+pub mod zip;
 
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -245,7 +248,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
         if fmu_type != 1 {
             return refuse(&component, format!("FMU type {fmu_type}: only co-simulation (1) is provided"));
         }
-        let expected = plant::fmi::guid();
+        let expected = crate::description::guid();
         if guid != Some(expected.as_str()) {
             return refuse(&component, format!("GUID {guid:?} is not this FMU's {expected}"));
         }

@@ -128,47 +128,9 @@ impl Controls {
     }
 }
 
-/// Admissible ranges of the controls (plant configuration; defaults for a 757-class twin).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ControlLimits {
-    /// Total thrust range, N.
-    pub thrust_n: [f64; 2],
-    /// Aileron range, rad.
-    pub aileron_rad: [f64; 2],
-    /// Elevator range, rad.
-    pub elevator_rad: [f64; 2],
-    /// Rudder range, rad.
-    pub rudder_rad: [f64; 2],
-}
-
-impl Default for ControlLimits {
-    fn default() -> Self {
-        let surface = 25f64.to_radians();
-        Self {
-            thrust_n: [0.0, 380_000.0],
-            aileron_rad: [-surface, surface],
-            elevator_rad: [-surface, surface],
-            rudder_rad: [-30f64.to_radians(), 30f64.to_radians()],
-        }
-    }
-}
-
-impl ControlLimits {
-    /// The ranges in control order [F_e, δa, δe, δr].
-    pub fn ranges(&self) -> [[f64; 2]; 4] {
-        [self.thrust_n, self.aileron_rad, self.elevator_rad, self.rudder_rad]
-    }
-
-    /// The first control outside its range: (name, value, [min, max]).
-    pub fn violation(&self, u: &Controls) -> Option<(&'static str, f64, [f64; 2])> {
-        Controls::NAMES
-            .iter()
-            .zip(u.to_array())
-            .zip(self.ranges())
-            .find(|((_, value), [lo, hi])| !(lo..=hi).contains(&value))
-            .map(|((name, value), range)| (*name, value, range))
-    }
-}
+/// Admissible ranges of the controls: one type for the plant, the trim, the controllers and
+/// the scenario's `[plant.limits]`.
+pub use schemas::config::ControlLimits;
 
 /// A wind or gust velocity field w(X, t) in inertial (NED) axes.
 pub trait WindField: Send + Sync {

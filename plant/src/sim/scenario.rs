@@ -42,6 +42,34 @@ use super::inputs::{ControlChannel, ControlInput, Shape};
 use crate::data::AircraftFault;
 use crate::structure::shape::MAX_SHAPE_FUNCTIONS;
 
+/// The built-in 60 s flight of `gtm fly`: trim, a pitch doublet, a 30° bank turn and back.
+pub const DEFAULT_FLIGHT: &str = include_str!("../../scenarios/flight.toml");
+
+/// Loads a flight scenario: the file, or the built-in flight; `model_order` replaces its
+/// `[model] n` (checked as the file's value is).
+pub fn load_flight(
+    path: Option<&Path>,
+    model_order: Option<usize>,
+) -> Result<(Scenario, String, PathBuf), super::SimError> {
+    let (mut scenario, mut source, base) = match path {
+        Some(p) => {
+            let scenario = Scenario::from_file(p)?;
+            let base = p.parent().map(Path::to_path_buf).unwrap_or_default();
+            (scenario, p.display().to_string(), base)
+        }
+        None => {
+            let source = "built-in flight.toml";
+            (Scenario::from_toml_str(DEFAULT_FLIGHT, source)?, source.to_string(), PathBuf::from("."))
+        }
+    };
+    if let Some(n) = model_order {
+        scenario.model.n = n;
+        source = format!("{source} with --n {n}");
+        scenario.validate(&source)?;
+    }
+    Ok((scenario, source, base))
+}
+
 /// A scenario as written in the file.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]

@@ -7,7 +7,7 @@ use std::process::Command;
 use plant::sim::scenario::Scenario;
 
 fn scenarios_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
 }
 
 fn scratch_dir(name: &str) -> PathBuf {

@@ -8,47 +8,20 @@ pub mod fmu;
 pub mod linearize;
 pub mod modes;
 pub mod npy;
-pub mod plant_process;
+pub mod plot;
 pub mod report;
 pub mod sim;
 pub mod supervise;
 pub mod swap;
 pub mod trim;
-pub mod zip;
 
 use std::fmt;
-use std::process::ExitCode;
 
-use crate::data::DataError;
-use crate::modal::ModalError;
-use crate::model::ModelError;
+use plant::data::DataError;
+use plant::modal::ModalError;
+use plant::model::ModelError;
 
-/// A progress line on stderr: rewritten in place on a terminal, a line of its own otherwise
-/// (a log file, a CI job), so that a log holds no carriage returns.
-pub fn progress(line: &str) {
-    use std::io::{IsTerminal, Write};
-    let mut err = std::io::stderr().lock();
-    let _ = if err.is_terminal() { write!(err, "\r{line}") } else { writeln!(err, "{line}") };
-    let _ = err.flush();
-}
-
-/// A message among progress lines ([`progress`]): on a line of its own either way.
-pub fn note(line: &str) {
-    use std::io::IsTerminal;
-    if std::io::stderr().is_terminal() {
-        eprintln!("\r{line}");
-    } else {
-        eprintln!("{line}");
-    }
-}
-
-/// Ends a run of progress lines: the line rewritten in place is closed on a terminal.
-pub fn progress_done() {
-    use std::io::IsTerminal;
-    if std::io::stderr().is_terminal() {
-        eprintln!();
-    }
-}
+pub use gtm_runtime::{note, progress, progress_done};
 
 /// Why a command failed.
 #[derive(Debug)]
@@ -60,13 +33,13 @@ pub enum CliError {
     /// A modal analysis failed.
     Modal(ModalError),
     /// The trim failed.
-    Trim(crate::trim::TrimError),
+    Trim(plant::trim::TrimError),
     /// The equations of motion could not be evaluated.
-    Dynamics(crate::dynamics::DynamicsError),
+    Dynamics(plant::dynamics::DynamicsError),
     /// An eigenvalue computation failed.
-    Eigen(crate::linear::EigenError),
+    Eigen(plant::linear::EigenError),
     /// A simulation failed.
-    Sim(crate::sim::SimError),
+    Sim(plant::sim::SimError),
     /// A command-line value is out of range.
     Argument {
         /// The option.
@@ -126,43 +99,20 @@ impl From<ModalError> for CliError {
     }
 }
 
-impl From<crate::trim::TrimError> for CliError {
-    fn from(e: crate::trim::TrimError) -> Self {
+impl From<plant::trim::TrimError> for CliError {
+    fn from(e: plant::trim::TrimError) -> Self {
         Self::Trim(e)
     }
 }
 
-impl From<crate::dynamics::DynamicsError> for CliError {
-    fn from(e: crate::dynamics::DynamicsError) -> Self {
+impl From<plant::dynamics::DynamicsError> for CliError {
+    fn from(e: plant::dynamics::DynamicsError) -> Self {
         Self::Dynamics(e)
     }
 }
 
-impl From<crate::linear::EigenError> for CliError {
-    fn from(e: crate::linear::EigenError) -> Self {
+impl From<plant::linear::EigenError> for CliError {
+    fn from(e: plant::linear::EigenError) -> Self {
         Self::Eigen(e)
-    }
-}
-
-/// The `main` of a process binary (`gtm-plant`, `gtm-controller`): parses the arguments `A`
-/// and runs them. Exit codes: 0 success, 1 an error (printed after `name`), 2 bad arguments
-/// (`--help` and `--version` exit 0).
-pub fn process_main<A: clap::Parser, E: fmt::Display>(
-    name: &str,
-    run: impl FnOnce(&A) -> Result<(), E>,
-) -> ExitCode {
-    let args = match A::try_parse() {
-        Ok(a) => a,
-        Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
-        }
-    };
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{name}: {e}");
-            ExitCode::from(1)
-        }
     }
 }

@@ -11,12 +11,14 @@ use std::process::Command as Process;
 use std::time::{Duration, Instant};
 
 use schemas::services;
+use schemas::summary::{BridgeSummary, ControllerSummary, LatencyUs, PlantSummary, Tracking};
+use schemas::timing::CpuShare;
 use schemas::wire::SampleHeader;
 
 use super::supervise::{self, Policy, Recipe, Role, Supervision, Supervisor};
 use super::CliError;
-use crate::process::load_flight;
-use crate::sim::{self, Log};
+use plant::sim::scenario::load_flight;
+use plant::sim::{self, Log};
 
 /// What `gtm fly` is asked.
 #[derive(Clone, Debug)]
@@ -241,76 +243,76 @@ impl HostFloor {
 }
 
 /// The law, structure and tracking lines from controller summary `c` of `generation`.
-fn controller_lines(t: &mut String, c: &serde_json::Value, generation: u32, out: &Path) {
+fn controller_lines(t: &mut String, c: &ControllerSummary, generation: u32, out: &Path) {
     if generation > 1 {
         let dir = supervise::controller_out(out, generation);
         let _ =
             writeln!(t, "controller     generation {generation} (restarted; its files in {})", dir.display());
     }
-    let rms = |k: usize| c["tracking"]["rms_error"][k].as_f64().unwrap_or(f64::NAN);
-    let peak = |k: usize| c["tracking"]["peak_error"][k].as_f64().unwrap_or(f64::NAN);
-    let metric = |k: &str| c["metrics"][k].as_f64().unwrap_or(f64::NAN);
+    let (rms, peak, m) = (&c.tracking.rms_error, &c.tracking.peak_error, &c.metrics);
     let _ = writeln!(
         t,
         "law            {}: against its reference model, pitch ISE {:.3e} rad² s (peak {:.3}°), bank ISE {:.3e} rad² s; ‖Θ‖ {:.3}",
-        c["law"].as_str().unwrap_or("?"),
-        metric("pitch_ise"),
-        metric("pitch_peak_error").to_degrees(),
-        metric("bank_ise"),
-        metric("parameter_norm_final")
+        c.law.as_deref().unwrap_or("?"),
+        m.pitch_ise,
+        m.pitch_peak_error.to_degrees(),
+        m.bank_ise,
+        m.parameter_norm_final
     );
     let _ = writeln!(
         t,
         "structure      wing-root moment peak {:.3} MN m, RMS change {:.3} MN m; modal amplitude RMS {:.4}, modal rate RMS {:.4} 1/s",
-        metric("wing_root_moment_peak_nm") / 1e6,
-        metric("wing_root_moment_rms_nm") / 1e6,
-        metric("modal_amplitude_rms"),
-        metric("modal_rate_rms")
+        m.wing_root_moment_peak_nm / 1e6,
+        m.wing_root_moment_rms_nm / 1e6,
+        m.modal_amplitude_rms,
+        m.modal_rate_rms
     );
+    let deg = |k: usize| (rms[k].to_degrees(), peak[k].to_degrees());
     let _ = writeln!(t, "tracking       RMS (peak) error against the reference");
-    let _ = writeln!(t, "  pitch        {:.3}° ({:.3}°)", rms(0).to_degrees(), peak(0).to_degrees());
-    let _ = writeln!(t, "  bank         {:.3}° ({:.3}°)", rms(1).to_degrees(), peak(1).to_degrees());
+    let _ = writeln!(t, "  pitch        {:.3}° ({:.3}°)", deg(0).0, deg(0).1);
+    let _ = writeln!(t, "  bank         {:.3}° ({:.3}°)", deg(1).0, deg(1).1);
+    let shaped = deg(Tracking::SHAPED_BANK);
     let _ = writeln!(
         t,
         "    shaped     {:.3}° ({:.3}°) against the law's shaped bank command",
-        rms(4).to_degrees(),
-        peak(4).to_degrees()
+        shaped.0, shaped.1
     );
-    let _ = writeln!(t, "  airspeed     {:.3} m/s ({:.3} m/s)", rms(2), peak(2));
-    let _ = writeln!(t, "  altitude     {:.2} m ({:.2} m)", rms(3), peak(3));
+    let _ = writeln!(t, "  airspeed     {:.3} m/s ({:.3} m/s)", rms[2], peak[2]);
+    let a = Tracking::ALTITUDE;
+    let _ = writeln!(t, "  altitude     {:.2} m ({:.2} m)", rms[a], peak[a]);
 }
 
 /// The newest controller summary of the flight: of the last generation that wrote one, with
 /// that generation.
-fn latest_controller(out: &Path, generations: u32) -> Option<(u32, serde_json::Value)> {
-    (1..=generations.max(1)).rev().find_map(|g| {
+fn latest_controller(out: &Path, generations: u32) -> Result<Option<(u32, ControllerSummary)>, CliError> {
+    for g in (1..=generations.max(1)).rev() {
         let path = supervise::controller_out(out, g).join("controller_summary.json");
-        path.is_file().then(|| read_json(&path).ok()).flatten().map(|c| (g, c))
-    })
+        if path.is_file() {
+            return Ok(Some((g, read_summary(&path)?)));
+        }
+    }
+    Ok(None)
 }
 
-/// A process's CPU share from its summary's `cpu`: "0.93 (gtm-plant 0.61, gtm-elastic 0.32)".
-fn cpu_share(cpu: &serde_json::Value) -> String {
-    let Some(share) = cpu["share"].as_f64() else { return "-".into() };
-    let threads: Vec<String> = cpu["threads"]
-        .as_object()
-        .map(|m| {
-            m.iter()
-                .filter(|(_, t)| m.len() > 1 && t["share"].as_f64().is_some_and(|s| s >= 0.005))
-                .map(|(name, t)| format!("{name} {:.2}", t["share"].as_f64().unwrap_or(f64::NAN)))
-                .collect()
-        })
-        .unwrap_or_default();
+/// A process's CPU share from its summary: "0.93 (gtm-plant 0.61, gtm-elastic 0.32)".
+fn cpu_share(cpu: &CpuShare) -> String {
+    let threads: Vec<String> = cpu
+        .threads
+        .iter()
+        .filter(|(_, t)| cpu.threads.len() > 1 && t.share >= 0.005)
+        .map(|(name, t)| format!("{name} {:.2}", t.share))
+        .collect();
     if threads.is_empty() {
-        format!("{share:.2}")
+        format!("{:.2}", cpu.share)
     } else {
-        format!("{share:.2} ({})", threads.join(", "))
+        format!("{:.2} ({})", cpu.share, threads.join(", "))
     }
 }
 
-pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::output(&path.display().to_string(), e))?;
-    serde_json::from_str(&text).map_err(|e| CliError::output(&path.display().to_string(), e))
+/// Reads a process's summary file as its type: a missing or renamed field is an error naming
+/// the file and the field.
+pub(crate) fn read_summary<T: for<'de> serde::Deserialize<'de>>(path: &Path) -> Result<T, CliError> {
+    schemas::summary::read(path).map_err(|e| CliError::output("summary", e))
 }
 
 pub(crate) fn read_log(path: &Path) -> Result<Log, CliError> {
@@ -328,20 +330,14 @@ fn report(
     floor: Option<&schemas::timing::SleepLoopReport>,
     seen: &Supervision,
 ) -> Result<Flown, CliError> {
-    let plant = read_json(&args.out.join("plant_summary.json"))?;
-    let latest = latest_controller(&args.out, seen.generations.0);
-    let controller = latest.as_ref().map_or(serde_json::Value::Null, |(_, c)| c.clone());
-    let f = |v: &serde_json::Value, path: &[&str]| {
-        path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or(f64::NAN)
-    };
+    let plant: PlantSummary = read_summary(&args.out.join("plant_summary.json"))?;
+    let latest = latest_controller(&args.out, seen.generations.0)?;
     let mut t = String::new();
     let _ = writeln!(t, "closed-loop flight ({mode}) in domain '{prefix}'");
     let _ = writeln!(
         t,
         "simulated      {:.2} s in {:.2} s of stepping ({:.1}x real time); {wall:.1} s in all",
-        f(&plant, &["sim_time_s"]),
-        f(&plant, &["wall_time_s"]),
-        f(&plant, &["real_time_factor"])
+        plant.sim_time_s, plant.wall_time_s, plant.real_time_factor
     );
     match &latest {
         Some((generation, c)) => controller_lines(&mut t, c, *generation, &args.out),
@@ -352,45 +348,37 @@ fn report(
             );
         }
     }
-    let q = |name: &str| {
-        format!(
-            "p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
-            f(&plant, &[name, "p50"]),
-            f(&plant, &[name, "p99"]),
-            f(&plant, &[name, "p999"])
-        )
-    };
-    let _ = writeln!(t, "round trip     state→command→plant: {}", q("round_trip_us"));
-    let _ = writeln!(t, "  hops         plant→controller {}", q("plant_to_controller_us"));
-    let _ = writeln!(t, "               controller compute {}", q("controller_compute_us"));
-    let _ = writeln!(t, "               controller→plant {}", q("controller_to_plant_us"));
+    let q = |l: &LatencyUs| format!("p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs", l.p50, l.p99, l.p999);
+    let _ = writeln!(t, "round trip     state→command→plant: {}", q(&plant.round_trip_us));
+    let _ = writeln!(t, "  hops         plant→controller {}", q(&plant.plant_to_controller_us));
+    let _ = writeln!(t, "               controller compute {}", q(&plant.controller_compute_us));
+    let _ = writeln!(t, "               controller→plant {}", q(&plant.controller_to_plant_us));
     let _ = writeln!(
         t,
         "deadlines      {} steps: {} answered after the window, {} missing, {} overruns (miss ratio {:.4}); failsafe episodes {}",
-        f(&plant, &["steps"]),
-        f(&plant, &["late_commands"]),
-        f(&plant, &["missing_commands"]),
-        f(&plant, &["overruns"]),
-        f(&plant, &["deadline_miss_ratio"]),
-        f(&plant, &["failsafe_episodes"])
+        plant.steps,
+        plant.late_commands,
+        plant.missing_commands,
+        plant.overruns,
+        plant.deadline_miss_ratio,
+        plant.failsafe_episodes
     );
-    let supervision = supervision_json(args, seen, &plant);
+    let supervision = supervision_json(args, seen, Some(&plant));
     episode_lines(&mut t, &supervision);
     if mode == "realtime" {
         let _ = writeln!(
             t,
             "schedule       period {:.0} µs, command window {:.0} µs; state published after its deadline {}",
-            f(&plant, &["schedule", "period_s"]) * 1e6,
-            f(&plant, &["schedule", "command_window_s"]) * 1e6,
-            q("publish_lateness_us")
+            plant.schedule.period_s * 1e6,
+            plant.schedule.command_window_s * 1e6,
+            q(&plant.publish_lateness_us)
         );
-        if latest.is_some() {
+        if let Some((_, c)) = &latest {
+            let a = &c.state_age_us;
             let _ = writeln!(
                 t,
                 "  state age    at the controller, after the deadline: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs",
-                f(&controller, &["state_age_us", "p50"]),
-                f(&controller, &["state_age_us", "p99"]),
-                f(&controller, &["state_age_us", "p999"])
+                a.p50, a.p99, a.p999
             );
         }
     }
@@ -409,25 +397,27 @@ fn report(
     let _ = writeln!(
         t,
         "plant step     compute {}; integrator p50 {:.1} µs, p99 {:.1} µs; the rest of the step p50 {:.1} µs, p99 {:.1} µs (ratio {:.3}); publishing p50 {:.1} µs",
-        q("step_compute_us"),
-        f(&plant, &["integrator_step_us", "p50"]),
-        f(&plant, &["integrator_step_us", "p99"]),
-        f(&plant, &["step_overhead_us", "p50"]),
-        f(&plant, &["step_overhead_us", "p99"]),
-        f(&plant, &["overhead_ratio"]),
-        f(&plant, &["publishing_us", "p50"])
+        q(&plant.step_compute_us),
+        plant.integrator_step_us.p50,
+        plant.integrator_step_us.p99,
+        plant.step_overhead_us.p50,
+        plant.step_overhead_us.p99,
+        plant.overhead_ratio,
+        plant.publishing_us.p50
     );
+    let holder = plant
+        .authority
+        .map_or("none".to_string(), |h| format!("controller {} (epoch {})", h.controller, h.epoch));
     let _ = writeln!(
         t,
-        "authority      {} change(s) of controller (swaps and restarts); holder at the end: controller {} (epoch {})",
-        f(&plant, &["authority_changes"]),
-        plant["authority"]["controller"],
-        plant["authority"]["epoch"]
+        "authority      {} change(s) of controller (swaps and restarts); holder at the end: {holder}",
+        plant.authority_changes
     );
-    let _ = writeln!(t, "rejected       {}", plant["rejected"]);
+    let rejected: Vec<String> = plant.rejected.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    let _ = writeln!(t, "rejected       {}", rejected.join(", "));
     let bridge_summary = args.out.join("bridge_summary.json");
-    let bridge = if args.bridge.is_some() && bridge_summary.is_file() {
-        Some(read_json(&bridge_summary)?)
+    let bridge: Option<BridgeSummary> = if args.bridge.is_some() && bridge_summary.is_file() {
+        Some(read_summary(&bridge_summary)?)
     } else {
         None
     };
@@ -437,21 +427,21 @@ fn report(
     if let Some(b) = &bridge {
         let _ = writeln!(
             t,
-            "mavlink        udp {} → {}: {} states, sent {}; inbound {} datagrams, {} defects",
-            b["local"].as_str().unwrap_or("?"),
-            b["gcs"].as_str().unwrap_or("?"),
-            b["states"],
-            b["sent"],
-            b["datagrams"],
-            b["defects_total"]
+            "mavlink        udp {} → {}: {} states, sent {} messages; inbound {} datagrams, {} defects",
+            b.local,
+            b.gcs,
+            b.states,
+            b.sent.values().sum::<u64>(),
+            b.datagrams,
+            b.defects_total
         );
     }
     let _ = writeln!(
         t,
         "cpu            of one core: plant {}; controller {}{}",
-        cpu_share(&plant["cpu"]),
-        cpu_share(&controller["cpu"]),
-        bridge.as_ref().map_or(String::new(), |b| format!("; bridge {}", cpu_share(&b["cpu"])))
+        cpu_share(&plant.cpu),
+        latest.as_ref().map_or("-".to_string(), |(_, c)| cpu_share(&c.cpu)),
+        bridge.as_ref().map_or(String::new(), |b| format!("; bridge {}", cpu_share(&b.cpu)))
     );
     let host_floor = floor.map(|h| {
         serde_json::json!({
@@ -461,10 +451,11 @@ fn report(
         })
     });
     let combined = serde_json::json!({
-        "mode": mode, "prefix": prefix, "plant": plant, "controller": controller, "bridge": bridge,
-        "host_floor": host_floor, "supervision": supervision
+        "mode": mode, "prefix": prefix, "plant": plant, "controller": latest.as_ref().map(|(_, c)| c),
+        "bridge": bridge, "host_floor": host_floor, "supervision": supervision
     });
-    write_json(&args.out.join("fly_summary.json"), &combined)?;
+    gtm_runtime::write_json(&args.out.join("fly_summary.json"), &combined)
+        .map_err(|e| CliError::output("gtm fly", e))?;
     let mut files = vec!["log.csv".to_string()];
     let controller_csv =
         latest.as_ref().map(|(g, _)| supervise::controller_out(&args.out, *g).join("controller.csv"));
@@ -484,24 +475,18 @@ fn report(
         }
     }
     let _ = writeln!(t, "wrote          {} in {}", files.join(", "), args.out.display());
-    let ended_in_failsafe = plant["ended_in_failsafe"].as_bool().unwrap_or(false);
+    let ended_in_failsafe = plant.ended_in_failsafe;
     if ended_in_failsafe {
         let _ = writeln!(t, "ended          in FAILSAFE: no controller had authority at the end (exit code {FLOWN_IN_FAILSAFE})");
     }
     Ok(Flown { text: t, ended_in_failsafe })
 }
 
-fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), CliError> {
-    let text = serde_json::to_string_pretty(value).unwrap_or_default() + "\n";
-    std::fs::write(path, text).map_err(|e| CliError::output(&path.display().to_string(), e))
-}
-
 /// The supervision's record as JSON (`fly_summary.json`'s `supervision`): the policy, each
 /// episode with the plant's FAILSAFE interval that followed it (from `plant`'s summary, when
 /// there is one), the handovers and the restarts.
-fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: &serde_json::Value) -> serde_json::Value {
-    let empty = Vec::new();
-    let intervals = plant["failsafe"].as_array().unwrap_or(&empty);
+fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: Option<&PlantSummary>) -> serde_json::Value {
+    let intervals = plant.map_or(&[][..], |p| &p.failsafe);
     let mut used = 0;
     let episodes: Vec<serde_json::Value> = seen
         .episodes
@@ -512,9 +497,9 @@ fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: &serde_json::Valu
                 .then(|| {
                     let k = intervals[used.min(intervals.len())..]
                         .iter()
-                        .position(|i| i["end_s"].as_f64().is_none_or(|end| end >= e.sim_time_s - 0.2))?;
+                        .position(|i| i.end_s.is_none_or(|end| end >= e.sim_time_s - 0.2))?;
                     used += k + 1;
-                    Some(intervals[used - 1].clone())
+                    Some(intervals[used - 1])
                 })
                 .flatten();
             serde_json::json!({
@@ -544,7 +529,7 @@ fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: &serde_json::Valu
         "restarts": {"controller": seen.generations.0.saturating_sub(1), "bridge": seen.generations.1.saturating_sub(1)},
         "episodes": episodes,
         "handovers": handovers,
-        "ended_in_failsafe": plant["ended_in_failsafe"],
+        "ended_in_failsafe": plant.map(|p| p.ended_in_failsafe),
     })
 }
 
@@ -621,17 +606,19 @@ fn write_crash_summary(
     prefix: &str,
     seen: &Supervision,
 ) -> Result<String, CliError> {
-    let optional = |path: PathBuf| path.is_file().then(|| read_json(&path).ok()).flatten();
-    let plant = optional(args.out.join("plant_summary.json"));
-    let latest = latest_controller(&args.out, seen.generations.0);
+    // What the processes left, as far as it reads: the plant's summary is usually missing.
+    let plant: Option<PlantSummary> = read_summary(&args.out.join("plant_summary.json")).ok();
+    let latest = latest_controller(&args.out, seen.generations.0).ok().flatten();
+    let bridge: Option<BridgeSummary> = read_summary(&args.out.join("bridge_summary.json")).ok();
     let combined = serde_json::json!({
         "mode": mode, "prefix": prefix, "plant": plant,
         "controller": latest.as_ref().map(|(_, c)| c),
-        "bridge": optional(args.out.join("bridge_summary.json")),
-        "supervision": supervision_json(args, seen, plant.as_ref().unwrap_or(&serde_json::Value::Null)),
+        "bridge": bridge,
+        "supervision": supervision_json(args, seen, plant.as_ref()),
         "plant_failed": true,
     });
-    write_json(&args.out.join("fly_summary.json"), &combined)?;
+    gtm_runtime::write_json(&args.out.join("fly_summary.json"), &combined)
+        .map_err(|e| CliError::output("gtm fly", e))?;
     let mut kept: Vec<String> = ["log.csv", "plant_summary.json", "bridge_summary.json"]
         .iter()
         .filter(|name| args.out.join(name).is_file())

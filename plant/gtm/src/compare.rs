@@ -9,11 +9,14 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::Command as Process;
 
 use schemas::config::Law;
 
-use super::fly::{read_json, read_log, run_fly, sibling, FlyArgs};
+use controller::margins::MarginStudy;
+use plant::sim::scenario::load_flight;
+use schemas::summary::{ControllerSummary, FlightMetrics, PlantSummary};
+
+use super::fly::{read_log, read_summary, run_fly, FlyArgs};
 use super::supervise::{Policy, RestartPolicy};
 use super::CliError;
 use crate::plot::{curve_panels, Curve, CurvePanel};
@@ -44,8 +47,8 @@ struct Run {
     /// `None`: finished; otherwise why not.
     failure: Option<String>,
     diverged_at_s: Option<f64>,
-    failsafe_episodes: f64,
-    metrics: serde_json::Value,
+    failsafe_episodes: Option<u64>,
+    metrics: Option<FlightMetrics>,
 }
 
 fn fail(what: &Path, reason: impl std::fmt::Display) -> CliError {
@@ -93,13 +96,13 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
                 policy: Policy { restart: RestartPolicy::Never, ..Policy::default() },
             };
             let failure = run_fly(&fly).err().map(|e| e.to_string());
-            runs.push(collect(&name, law, &out, failure));
+            runs.push(collect(&name, law, &out, failure)?);
         }
         if args.plots {
             plot_scenario(&args.out.join(&name), &runs[runs.len() - args.laws.len()..])?;
         }
     }
-    let margins = if args.margins { Some(margins(&args.out)?) } else { None };
+    let margins = if args.margins { Some(margins()?) } else { None };
     let table = table(&runs, margins.as_ref());
     let json = serde_json::json!({
         "scenarios": args.scenarios.display().to_string(),
@@ -122,38 +125,60 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
     Ok(table + &format!("wrote compare.md, compare.json and the flights in {}\n", args.out.display()))
 }
 
-/// What one flight left in `out` (a failed flight leaves what it wrote before it stopped).
-fn collect(scenario: &str, law: Law, out: &Path, failure: Option<String>) -> Run {
-    let plant = read_json(&out.join("plant_summary.json")).unwrap_or_default();
-    let controller = read_json(&out.join("controller_summary.json")).unwrap_or_default();
-    Run {
+/// What one flight left in `out` (a failed flight leaves what it wrote before it stopped:
+/// a summary it did not write is `None`; one it wrote must read as its type).
+fn collect(scenario: &str, law: Law, out: &Path, failure: Option<String>) -> Result<Run, CliError> {
+    let plant: Option<PlantSummary> = read_if_written(&out.join("plant_summary.json"))?;
+    let controller: Option<ControllerSummary> = read_if_written(&out.join("controller_summary.json"))?;
+    Ok(Run {
         scenario: scenario.to_string(),
         law,
         failure,
-        diverged_at_s: plant["diverged_at_s"].as_f64(),
-        failsafe_episodes: plant["failsafe_episodes"].as_f64().unwrap_or(f64::NAN),
-        metrics: controller["metrics"].clone(),
+        diverged_at_s: plant.as_ref().and_then(|p| p.diverged_at_s),
+        failsafe_episodes: plant.as_ref().map(|p| p.failsafe_episodes),
+        metrics: controller.map(|c| c.metrics),
+    })
+}
+
+/// The summary at `path` as its type, `None` when the process did not write one.
+fn read_if_written<T: for<'de> serde::Deserialize<'de>>(path: &Path) -> Result<Option<T>, CliError> {
+    if path.is_file() {
+        read_summary(path).map(Some)
+    } else {
+        Ok(None)
     }
 }
 
-/// Runs `gtm-controller --margins` and reads its table.
-fn margins(out: &Path) -> Result<serde_json::Value, CliError> {
-    let exe = sibling("gtm-controller")?;
-    let path = out.join("margins.json");
-    let status = Process::new(&exe).arg("--margins").arg(&path).arg("--quiet").status();
-    match status {
-        Ok(s) if s.success() => read_json(&path),
-        Ok(s) => Err(fail(&exe, format!("--margins exited with {s}"))),
-        Err(e) => Err(fail(&exe, e)),
-    }
+/// The time-delay margins of the laws on the built-in flight's design
+/// (`controller::margins::MarginStudy`).
+fn margins() -> Result<MarginStudy, CliError> {
+    let (scenario, source, _) = load_flight(None, None).map_err(CliError::Sim)?;
+    let (design, _) = controller::process::design_of(&scenario).map_err(|e| CliError::output(&source, e))?;
+    MarginStudy::run(&design, &scenario.controller.adaptive).map_err(|e| CliError::output("margin study", e))
 }
 
-fn number(v: &serde_json::Value, key: &str) -> f64 {
-    v[key].as_f64().unwrap_or(f64::NAN)
+/// Metrics of a flight that left none: every figure NaN, printed as such.
+fn nan_metrics() -> FlightMetrics {
+    let n = f64::NAN;
+    FlightMetrics {
+        duration_s: n,
+        pitch_ise: n,
+        bank_ise: n,
+        pitch_rate_ise: n,
+        pitch_peak_error: n,
+        bank_peak_error: n,
+        control_rate_integral: [n; 4],
+        wing_root_moment_peak_nm: n,
+        wing_root_moment_rms_nm: n,
+        modal_amplitude_rms: n,
+        modal_rate_rms: n,
+        parameter_norm_peak: n,
+        parameter_norm_final: n,
+    }
 }
 
 /// The markdown tables: figures of merit per scenario and law, then the margins.
-fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
+fn table(runs: &[Run], margins: Option<&MarginStudy>) -> String {
     let mut t = String::new();
     let _ = writeln!(t, "# Baseline against MRAC and OCM\n");
     let _ = writeln!(
@@ -169,12 +194,14 @@ fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
          | ∫δė² [rad²/s] | WRBM peak [MN m] | WRBM RMS [MN m] | modal RMS | modal-rate RMS [1/s] | ‖Θ‖ | failsafe |"
     );
     let _ = writeln!(t, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let nan = nan_metrics();
     for r in runs {
-        let m = &r.metrics;
+        let m = r.metrics.as_ref().unwrap_or(&nan);
         let baseline = runs
             .iter()
             .find(|b| b.scenario == r.scenario && b.law == Law::Baseline)
-            .map_or(f64::NAN, |b| number(&b.metrics, "pitch_ise"));
+            .and_then(|b| b.metrics.as_ref())
+            .map_or(f64::NAN, |b| b.pitch_ise);
         let outcome = match (&r.failure, r.diverged_at_s) {
             (None, _) => "finished".to_string(),
             (Some(_), Some(t)) => format!("diverged at {t:.2} s"),
@@ -185,17 +212,17 @@ fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
             "| {} | {} | {outcome} | {:.3e} | {:.2} | {:.3} | {:.3e} | {:.3e} | {:.3} | {:.3} | {:.4} | {:.4} | {:.3} | {} |",
             r.scenario,
             r.law.name(),
-            number(m, "pitch_ise"),
-            number(m, "pitch_ise") / baseline,
-            number(m, "pitch_peak_error").to_degrees(),
-            number(m, "bank_ise"),
-            m["control_rate_integral"][2].as_f64().unwrap_or(f64::NAN),
-            number(m, "wing_root_moment_peak_nm") / 1e6,
-            number(m, "wing_root_moment_rms_nm") / 1e6,
-            number(m, "modal_amplitude_rms"),
-            number(m, "modal_rate_rms"),
-            number(m, "parameter_norm_final"),
-            r.failsafe_episodes
+            m.pitch_ise,
+            m.pitch_ise / baseline,
+            m.pitch_peak_error.to_degrees(),
+            m.bank_ise,
+            m.control_rate_integral[2],
+            m.wing_root_moment_peak_nm / 1e6,
+            m.wing_root_moment_rms_nm / 1e6,
+            m.modal_amplitude_rms,
+            m.modal_rate_rms,
+            m.parameter_norm_final,
+            r.failsafe_episodes.map_or("-".to_string(), |n| n.to_string())
         );
     }
     if let Some(margins) = margins {
@@ -210,15 +237,15 @@ fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
             "| law | Γ | ν | time-delay margin [ms] | pitch ISE against the model, undelayed [rad² s] |"
         );
         let _ = writeln!(t, "|---|---:|---:|---:|---:|");
-        for c in margins["cells"].as_array().into_iter().flatten() {
+        for c in &margins.cells {
             let _ = writeln!(
                 t,
                 "| {} | {} | {} | {:.0} | {:.3e} |",
-                c["law"].as_str().unwrap_or("?"),
-                number(c, "gamma"),
-                number(c, "nu"),
-                number(c, "time_delay_margin_s") * 1e3,
-                number(&c["undelayed"], "pitch_model_ise")
+                c.law,
+                c.gamma,
+                c.nu,
+                c.time_delay_margin_s * 1e3,
+                c.undelayed.pitch_model_ise
             );
         }
     }
@@ -228,13 +255,13 @@ fn table(runs: &[Run], margins: Option<&serde_json::Value>) -> String {
 /// One flight's logs for the plots.
 struct FlightLogs {
     law: Law,
-    controller: Option<crate::sim::Log>,
-    plant: Option<crate::sim::Log>,
+    controller: Option<plant::sim::Log>,
+    plant: Option<plant::sim::Log>,
     diverged: bool,
 }
 
 impl FlightLogs {
-    fn log(&self, from_controller: bool) -> Option<&crate::sim::Log> {
+    fn log(&self, from_controller: bool) -> Option<&plant::sim::Log> {
         if from_controller {
             self.controller.as_ref()
         } else {
@@ -258,7 +285,7 @@ fn plot_scenario(dir: &Path, runs: &[Run]) -> Result<(), CliError> {
             }
         })
         .collect();
-    let curve = |log: &crate::sim::Log, column: &str, name: String| {
+    let curve = |log: &plant::sim::Log, column: &str, name: String| {
         let t = log.column("time_s")?;
         Some(Curve { name, points: t.into_iter().zip(log.column(column)?).collect() })
     };

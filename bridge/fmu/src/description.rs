@@ -22,7 +22,7 @@
 
 use std::fmt::Write as _;
 
-use crate::dynamics::Controls;
+use plant::dynamics::Controls;
 
 /// The FMU's model identifier: the shared library's base name.
 pub const MODEL_IDENTIFIER: &str = "gtm_fmu";
@@ -255,7 +255,7 @@ pub fn variables() -> Vec<Variable> {
             "elastic_substeps",
             vr::ELASTIC_SUBSTEPS,
             Parameter,
-            Start::Integer(crate::integrate::DEFAULT_ELASTIC_SUBSTEPS as i32),
+            Start::Integer(plant::integrate::DEFAULT_ELASTIC_SUBSTEPS as i32),
             "",
             "Elastic sub-steps per macro step (the elastic modes are propagated exactly; each sub-step re-evaluates the drift of their aerodynamic feedback)",
         ),
@@ -464,8 +464,8 @@ mod tests {
     #[test]
     fn the_outputs_are_the_logs_columns_for_the_notional_gtm() {
         let model =
-            crate::Model::build(crate::sample::gtm().unwrap(), crate::ModelOptions::with_n(5)).unwrap();
-        let columns = crate::sim::log_columns(&model);
+            plant::Model::build(plant::sample::gtm().unwrap(), plant::ModelOptions::with_n(5)).unwrap();
+        let columns = plant::sim::log_columns(&model);
         assert_eq!(
             columns[1..],
             output_names()[..log_outputs()],

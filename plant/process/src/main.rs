@@ -1,4 +1,4 @@
-//! `gtm-plant`: command line of the plant process.
+//! `gtm-plant`: command line of the plant process (the process itself: `plant_process`).
 //!
 //! Exit codes: 0 the flight finished (or was stopped by SIGINT/SIGTERM and shut down cleanly),
 //! 1 an error (printed, naming the file, field or service), 2 bad arguments.
@@ -8,8 +8,8 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-use crate::process::{self, Mode, PlantError, PlantRun};
-use crate::sim;
+use plant::sim;
+use plant_process::{self as process, Mode, PlantError, PlantRun};
 
 /// The flexible GTM plant process: publishes its state over iceoryx2 and integrates with the
 /// commands that answer it.
@@ -45,12 +45,12 @@ pub struct PlantArgs {
 }
 
 /// Parses the arguments, runs the plant and reports.
-pub fn main() -> ExitCode {
-    super::process_main::<PlantArgs, _>("gtm-plant", run)
+fn main() -> ExitCode {
+    gtm_runtime::process_main::<PlantArgs, _>("gtm-plant", run)
 }
 
 fn run(args: &PlantArgs) -> Result<(), PlantError> {
-    let (scenario, source, base) = process::load_flight(args.scenario.as_deref(), args.n)?;
+    let (scenario, source, base) = plant::sim::scenario::load_flight(args.scenario.as_deref(), args.n)?;
     let duration_s = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => d,
         Some(d) => {
@@ -59,11 +59,7 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
         None => scenario.duration_s,
     };
     let prepared = sim::prepare(scenario, &source, &base)?;
-    if let Some(priority) = args.rt_priority {
-        if let Err(e) = schemas::request_realtime_priority(priority) {
-            eprintln!("gtm-plant: {e}; running at normal priority");
-        }
-    }
+    gtm_runtime::request_priority("gtm-plant", args.rt_priority);
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).map_err(|e| PlantError::Output(format!("{}: {e}", out.display())))?;
     }
@@ -89,8 +85,6 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
 }
 
 fn write_outputs(out: &std::path::Path, report: &process::PlantReport, mode: Mode) -> Result<(), PlantError> {
-    let fail = |e: std::io::Error, p: &std::path::Path| PlantError::Output(format!("{}: {e}", p.display()));
-    let summary = out.join("plant_summary.json");
-    let text = serde_json::to_string_pretty(&process::summary_json(report, mode)).unwrap_or_default();
-    std::fs::write(&summary, text + "\n").map_err(|e| fail(e, &summary))
+    gtm_runtime::write_json(&out.join("plant_summary.json"), &process::summary(report, mode))
+        .map_err(PlantError::Output)
 }

@@ -7,8 +7,8 @@ use std::path::Path;
 use serde_json::json;
 
 use super::CliError;
-use crate::sim::scenario::{IntegratorKind, Scenario};
-use crate::sim::{prepare, run, Log, Summary};
+use plant::sim::scenario::{IntegratorKind, Scenario};
+use plant::sim::{prepare, run, Log, Summary};
 
 /// Runs the scenario file and writes its outputs into `out`; returns the printed summary.
 pub fn run_sim(scenario_path: &Path, out: &Path) -> Result<String, CliError> {
@@ -57,7 +57,7 @@ fn peak(log: &Log, column: &str) -> f64 {
     log.column(column).unwrap_or_default().iter().fold(0.0, |m: f64, v| m.max(v.abs()))
 }
 
-fn summary_json(p: &crate::sim::Prepared, log: &Log, s: &Summary) -> serde_json::Value {
+fn summary_json(p: &plant::sim::Prepared, log: &Log, s: &Summary) -> serde_json::Value {
     let peaks: serde_json::Map<String, serde_json::Value> = log
         .columns
         .iter()
@@ -91,7 +91,7 @@ fn summary_json(p: &crate::sim::Prepared, log: &Log, s: &Summary) -> serde_json:
     })
 }
 
-fn summary_text(p: &crate::sim::Prepared, log: &Log, s: &Summary, out: &Path) -> String {
+fn summary_text(p: &plant::sim::Prepared, log: &Log, s: &Summary, out: &Path) -> String {
     let mut t = String::new();
     let _ = writeln!(t, "scenario      {}", p.scenario.name);
     let _ =

@@ -6,7 +6,7 @@ use serde_json::json;
 
 use super::flight::{build_model, trim, FlightArgs};
 use super::CliError;
-use crate::dynamics::{outputs, Environment, Scratch};
+use plant::dynamics::{outputs, Environment, Scratch};
 
 /// Runs the command; returns what it prints.
 pub fn run_trim(args: &FlightArgs, json_output: bool) -> Result<String, CliError> {

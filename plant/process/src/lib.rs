@@ -5,10 +5,11 @@
 //! - **lockstep**: publish state k, wait (woken by the command event, never spinning) for the
 //!   valid command answering k or the lockstep timeout, integrate to k + 1. Deterministic: the
 //!   log holds only simulation quantities, so two runs with the same inputs are bit-identical.
-//! - **real time**: steps at absolute wall-clock deadlines t₀ + k/f; between deadlines the
-//!   plant sleeps on the command event and takes every valid command that arrives; at the
-//!   deadline it integrates with the freshest one. The clock starts when the first command
-//!   arrives (a controller designing its law at start-up is not a missed deadline).
+//! - **real time**, on a fixed phase (docs/runtime.md §3): state k leaves at its deadline
+//!   t₀ + k/f; state k + 1 is integrated as soon as the command answering k is in, or at the
+//!   end of the command window with the freshest valid command (zero-order hold), and answers
+//!   after the window are counted late. The clock starts when the first command arrives (a
+//!   controller designing its law at start-up is not a missed deadline).
 //!
 //! Commands pass the [`gate::CommandGate`] first. Without a valid command for the failsafe
 //! timeout (real time) or the lockstep timeout, the plant holds the failsafe command (trim, or
@@ -19,28 +20,25 @@ pub mod log_stream;
 pub mod stats;
 
 use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use schemas::config::{FailsafeHold, PlantRuntime};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
+use schemas::summary::{FailsafeRecord, Holder, IntegratorTimes, LatencyUs, OmegaH, PlantSummary, Schedule};
 use schemas::wire::{
     plant_flags, reject, Command, PlantState, PlantStatus, MAX_BEAMS, MAX_ELASTIC, MAX_MODES,
 };
 
-use crate::dynamics::{air_data, ControlLimits, Controls, Environment, RigidState, StateLayout};
-use crate::integrate::{Handoff, MultiRate, MultiRateOptions, StepTimes};
-use crate::modal::vacuum_modes;
-use crate::sim::inputs::controls_at;
-use crate::sim::scenario::Scenario;
-use crate::sim::{self, Prepared, SimError};
 use gate::CommandGate;
+use plant::dynamics::{air_data, Controls, Environment, RigidState, StateLayout};
+use plant::integrate::{Handoff, MultiRate, MultiRateOptions, StepTimes};
+use plant::modal::vacuum_modes;
+use plant::sim::inputs::controls_at;
+use plant::sim::{self, Prepared, SimError};
 use stats::Stats;
-
-/// The built-in 60 s flight: trim, a pitch doublet, a 30° bank turn and back.
-pub const DEFAULT_FLIGHT: &str = include_str!("../../scenarios/flight.toml");
 
 /// How long a lockstep plant waits on the command event before re-announcing its state (for a
 /// controller that connected after the state was sent).
@@ -106,37 +104,6 @@ impl From<SimError> for PlantError {
     fn from(e: SimError) -> Self {
         Self::Sim(e)
     }
-}
-
-/// Loads a flight scenario: the file, or the built-in flight; `model_order` replaces its
-/// `[model] n` (checked as the file's value is).
-pub fn load_flight(
-    path: Option<&Path>,
-    model_order: Option<usize>,
-) -> Result<(Scenario, String, PathBuf), SimError> {
-    let (mut scenario, mut source, base) = match path {
-        Some(p) => {
-            let scenario = Scenario::from_file(p)?;
-            let base = p.parent().map(Path::to_path_buf).unwrap_or_default();
-            (scenario, p.display().to_string(), base)
-        }
-        None => {
-            let source = "built-in flight.toml";
-            (Scenario::from_toml_str(DEFAULT_FLIGHT, source)?, source.to_string(), PathBuf::from("."))
-        }
-    };
-    if let Some(n) = model_order {
-        scenario.model.n = n;
-        source = format!("{source} with --n {n}");
-        scenario.validate(&source)?;
-    }
-    Ok((scenario, source, base))
-}
-
-/// The admissible command ranges [F_e, δa, δe, δr] of a flight: the scenario's `[plant.limits]`,
-/// or the model's control limits.
-pub fn command_ranges(runtime: &schemas::config::PlantRuntime) -> [[f64; 2]; 4] {
-    runtime.limits.map(|l| l.ranges()).unwrap_or_else(|| ControlLimits::default().ranges())
 }
 
 /// What a finished plant run reports.
@@ -260,10 +227,10 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
     }
     let node = services::node(run.prefix, "gtm-plant")?;
     let env = p.environment();
-    let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(crate::model::ModelError::Modal(e)))?;
+    let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(plant::model::ModelError::Modal(e)))?;
     let projection = sim::modal_projection(&p.model, &modes);
     let runtime = p.scenario.plant;
-    let ranges = command_ranges(&runtime);
+    let ranges = runtime.command_limits().ranges();
     let mut plant = Plant {
         p,
         runtime,
@@ -436,7 +403,7 @@ impl Plant<'_> {
                 self.publish_status(k as f64 * period, false)?;
             }
             if run.verbose && k % (steps / 20).max(1) == 0 {
-                crate::cli::progress(&format!(
+                gtm_runtime::progress(&format!(
                     "gtm-plant: {:5.1} s of {:.1} s",
                     k as f64 * period,
                     run.duration_s
@@ -463,7 +430,7 @@ impl Plant<'_> {
         let wall = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         self.publish_status(k as f64 * period, true)?;
         if run.verbose {
-            crate::cli::progress_done();
+            gtm_runtime::progress_done();
         }
         let (omega_macro, omega_elastic) = integrator.stiffest_omega_h();
         Ok(PlantReport {
@@ -751,76 +718,91 @@ fn push_log_row(rows: &mut Vec<f64>, s: &PlantState, u: &Controls) {
     rows.extend_from_slice(&s.modal_amplitude[..s.n_modes as usize]);
 }
 
-/// The run's summary as JSON (written as `plant_summary.json`).
-pub fn summary_json(r: &PlantReport, mode: Mode) -> serde_json::Value {
-    let us = |q: [u64; 3]| serde_json::json!({"p50": q[0] as f64 / 1e3, "p99": q[1] as f64 / 1e3, "p999": q[2] as f64 / 1e3});
+/// The run's summary (written as `plant_summary.json`).
+pub fn summary(r: &PlantReport, mode: Mode) -> PlantSummary {
+    let us = |l: &gtm_runtime::Latency| LatencyUs::from_ns(l.quantiles());
     let s = &r.stats;
-    let rejected: serde_json::Map<String, serde_json::Value> = reject::NAMES
+    let holder = |(epoch, controller): (u32, u32)| Holder { epoch, controller };
+    let rejected = reject::NAMES
         .iter()
         .zip(r.gate.rejected)
         .filter(|(name, _)| **name != "spare")
-        .map(|(name, n)| (name.to_string(), n.into()))
+        .map(|(name, n)| (name.to_string(), n))
         .collect();
-    let [balance, other, waiting, propagation, idle, pickup] = r.integrator_times.per_step_us();
-    let integrator_times = serde_json::json!({
-        "force_balance": balance, "main_other": other, "main_waiting": waiting,
-        "elastic_propagation": propagation, "elastic_waiting": idle, "elastic_pickup": pickup
-    });
-    serde_json::json!({
-        "mode": match mode { Mode::Lockstep => "lockstep", Mode::Realtime => "realtime" },
-        "sim_time_s": r.sim_time_s,
-        "wall_time_s": r.wall_time_s,
-        "real_time_factor": if r.wall_time_s > 0.0 { r.sim_time_s / r.wall_time_s } else { 0.0 },
-        "steps": s.steps,
-        "interrupted": r.interrupted,
-        "diverged_at_s": r.diverged_at_s,
-        "commands_applied": s.commands_applied,
-        "late_commands": s.late_commands,
-        "missing_commands": s.missing_commands,
-        "overruns": s.overruns,
-        "deadline_misses": s.deadline_misses,
-        "deadline_miss_ratio": s.deadline_miss_ratio(),
-        "failsafe_episodes": s.failsafe_episodes,
-        "failsafe": s.failsafe_log.iter().map(|f| serde_json::json!({
-            "start_s": f.start_s,
-            "end_s": f.end_s,
-            "duration_s": f.end_s.map(|e| e - f.start_s),
-            "holder": f.holder.map(|(epoch, id)| serde_json::json!({"epoch": epoch, "controller": id})),
-        })).collect::<Vec<_>>(),
-        "ended_in_failsafe": r.ended_in_failsafe,
-        "authority_changes": r.gate.authority_changes,
-        "authority": r.gate.authority().map(|(epoch, id)| serde_json::json!({"epoch": epoch, "controller": id})),
-        "rejected": rejected,
-        "round_trip_us": us(s.round_trip.quantiles()),
-        "plant_to_controller_us": us(s.plant_to_controller.quantiles()),
-        "controller_compute_us": us(s.controller_compute.quantiles()),
-        "controller_to_plant_us": us(s.controller_to_plant.quantiles()),
-        "publish_lateness_us": us(s.publish_lateness.quantiles()),
-        "state_age_us": us(s.state_age.quantiles()),
-        "wake_lateness_us": us(s.wake_lateness.quantiles()),
-        "step_compute_us": us(s.step_compute.quantiles()),
-        "integrator_step_us": us(s.integrator_step.quantiles()),
-        "step_overhead_us": us(s.step_overhead.quantiles()),
-        "publishing_us": us(s.publishing.quantiles()),
-        "overhead_ratio": s.overhead_ratio(),
-        "latency_samples": s.round_trip.len(),
-        "omega_h": {"macro": r.omega_h.0, "elastic": r.omega_h.1},
-        "schedule": {
-            "period_s": r.schedule[0], "command_window_s": r.schedule[1],
-            "publish_lead_s": r.schedule[2], "command_poll_s": r.schedule[3]
+    let [force_balance, main_other, main_waiting, elastic_propagation, elastic_waiting, elastic_pickup] =
+        r.integrator_times.per_step_us();
+    PlantSummary {
+        mode: match mode {
+            Mode::Lockstep => "lockstep",
+            Mode::Realtime => "realtime",
+        }
+        .into(),
+        sim_time_s: r.sim_time_s,
+        wall_time_s: r.wall_time_s,
+        real_time_factor: if r.wall_time_s > 0.0 { r.sim_time_s / r.wall_time_s } else { 0.0 },
+        steps: s.steps,
+        interrupted: r.interrupted,
+        diverged_at_s: r.diverged_at_s,
+        commands_applied: s.commands_applied,
+        late_commands: s.late_commands,
+        missing_commands: s.missing_commands,
+        overruns: s.overruns,
+        deadline_misses: s.deadline_misses,
+        deadline_miss_ratio: s.deadline_miss_ratio(),
+        failsafe_episodes: s.failsafe_episodes,
+        failsafe: s
+            .failsafe_log
+            .iter()
+            .map(|f| FailsafeRecord {
+                start_s: f.start_s,
+                end_s: f.end_s,
+                duration_s: f.end_s.map(|e| e - f.start_s),
+                holder: f.holder.map(holder),
+            })
+            .collect(),
+        ended_in_failsafe: r.ended_in_failsafe,
+        authority_changes: r.gate.authority_changes,
+        authority: r.gate.authority().map(holder),
+        rejected,
+        round_trip_us: us(&s.round_trip),
+        plant_to_controller_us: us(&s.plant_to_controller),
+        controller_compute_us: us(&s.controller_compute),
+        controller_to_plant_us: us(&s.controller_to_plant),
+        publish_lateness_us: us(&s.publish_lateness),
+        state_age_us: us(&s.state_age),
+        wake_lateness_us: us(&s.wake_lateness),
+        step_compute_us: us(&s.step_compute),
+        integrator_step_us: us(&s.integrator_step),
+        step_overhead_us: us(&s.step_overhead),
+        publishing_us: us(&s.publishing),
+        overhead_ratio: s.overhead_ratio(),
+        latency_samples: s.round_trip.len(),
+        omega_h: OmegaH { macro_step: r.omega_h.0, elastic: r.omega_h.1 },
+        schedule: Schedule {
+            period_s: r.schedule[0],
+            command_window_s: r.schedule[1],
+            publish_lead_s: r.schedule[2],
+            command_poll_s: r.schedule[3],
         },
-        "poll_back_offs": r.poll_back_offs,
-        "cpu": r.cpu.share(r.wall_time_s),
-        "elastic_substeps": r.elastic_substeps,
-        "propagator_refreshes": r.propagator_refreshes,
-        "integrator_us_per_step": integrator_times,
-    })
+        poll_back_offs: r.poll_back_offs,
+        cpu: r.cpu.share(r.wall_time_s),
+        elastic_substeps: r.elastic_substeps as u64,
+        propagator_refreshes: r.propagator_refreshes,
+        integrator_us_per_step: IntegratorTimes {
+            force_balance,
+            main_other,
+            main_waiting,
+            elastic_propagation,
+            elastic_waiting,
+            elastic_pickup,
+        },
+    }
 }
 
 /// The summary printed at exit.
 pub fn print_summary(r: &PlantReport, mode: Mode) {
     let s = &r.stats;
-    let q = |l: &stats::Latency| {
+    let q = |l: &gtm_runtime::Latency| {
         let [a, b, c] = l.quantiles();
         format!("p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs", a as f64 / 1e3, b as f64 / 1e3, c as f64 / 1e3)
     };

@@ -8,9 +8,9 @@ use serde_json::json;
 use super::flight::{build_model, trim, FlightArgs};
 use super::npy::{write_matrix_csv, write_matrix_npy, write_names_csv, write_names_npy};
 use super::CliError;
-use crate::atmosphere::isa;
-use crate::dynamics::{Atmosphere, Environment};
-use crate::linear::{eigenvalues, linearize, Eigenvalue, LinearModel};
+use plant::atmosphere::isa;
+use plant::dynamics::{Atmosphere, Environment};
+use plant::linear::{eigenvalues, linearize, Eigenvalue, LinearModel};
 
 /// Default relative central-difference step.
 pub const DEFAULT_STEP: f64 = 1e-6;

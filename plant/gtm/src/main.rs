@@ -7,16 +7,16 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use plant::cli::compare::{run_compare, CompareArgs};
-use plant::cli::flight::FlightArgs;
-use plant::cli::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
-use plant::cli::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
-use plant::cli::modes::{run_modes, ModesArgs};
-use plant::cli::report::run_report;
-use plant::cli::sim::run_sim;
-use plant::cli::supervise::{Policy, RestartPolicy};
-use plant::cli::swap::{run_swap, SwapArgs};
-use plant::cli::trim::run_trim;
+use gtm::compare::{run_compare, CompareArgs};
+use gtm::flight::FlightArgs;
+use gtm::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
+use gtm::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
+use gtm::modes::{run_modes, ModesArgs};
+use gtm::report::run_report;
+use gtm::sim::run_sim;
+use gtm::supervise::{Policy, RestartPolicy};
+use gtm::swap::{run_swap, SwapArgs};
+use gtm::trim::run_trim;
 use schemas::config::Law;
 
 /// The flexible Generic Transport Model (Tuzcu & Nguyen, AIAA 2010-2622).
@@ -255,8 +255,12 @@ fn main() -> ExitCode {
         Command::Report { condition, out } => run_report(&condition.flight(), &out),
         Command::Sim { scenario, out } => run_sim(&scenario, &out),
         Command::Fmu { out, library, fmi } => {
-            let version = if fmi == 3 { plant::fmi::FmiVersion::V3 } else { plant::fmi::FmiVersion::V2 };
-            plant::cli::fmu::run_fmu(&out, library.as_deref(), version)
+            let version = if fmi == 3 {
+                gtm_fmu::description::FmiVersion::V3
+            } else {
+                gtm_fmu::description::FmiVersion::V2
+            };
+            gtm::fmu::run_fmu(&out, library.as_deref(), version)
         }
         Command::Swap { prefix, law, scenario, out, timeout } => {
             run_swap(&SwapArgs { prefix, law, scenario, out, timeout_s: timeout })

@@ -3,7 +3,7 @@
 //! killed mid-flight leaves its log up to the last chunk (at most [`LogStream::CHUNK_S`] of
 //! simulated time is lost). The loop neither formats nor writes, and allocates nothing once
 //! the buffers exist: they circulate between the loop and the writer. The text is that of
-//! [`crate::sim::Log::to_csv`], byte for byte (lockstep runs give identical files).
+//! [`plant::sim::Log::to_csv`], byte for byte (lockstep runs give identical files).
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -133,7 +133,7 @@ mod tests {
             stream.hand_over();
         }
         stream.finish().unwrap();
-        let expected = crate::sim::Log { columns, rows }.to_csv();
+        let expected = plant::sim::Log { columns, rows }.to_csv();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), expected);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -7,9 +7,9 @@ use nalgebra::{DVector, Vector3};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::cli::CliError;
-use crate::modal::{ModeDescription, VacuumModes};
-use crate::Model;
+use crate::CliError;
+use plant::modal::{ModeDescription, VacuumModes};
+use plant::Model;
 
 /// DejaVu Sans (Bitstream Vera licence, see assets/DejaVuSans.LICENSE).
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -214,7 +214,7 @@ struct Panel {
 
 /// Time histories of a simulation log: attitude and air data, rates, altitude, controls,
 /// load factor, elastic deflections and loads, modal amplitudes.
-pub fn time_histories(log: &crate::sim::Log, path: &Path) -> Result<(), CliError> {
+pub fn time_histories(log: &plant::sim::Log, path: &Path) -> Result<(), CliError> {
     register_embedded_font();
     let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
     let with_prefix = |prefix: &str| -> Vec<String> {
@@ -252,7 +252,7 @@ pub fn time_histories(log: &crate::sim::Log, path: &Path) -> Result<(), CliError
 
 /// Tracking of a closed-loop flight: each quantity against its setpoint, and the commands
 /// (`log` holds the controller's columns: `*_ref_*` beside the measured ones).
-pub fn tracking(log: &crate::sim::Log, path: &Path) -> Result<(), CliError> {
+pub fn tracking(log: &plant::sim::Log, path: &Path) -> Result<(), CliError> {
     register_embedded_font();
     let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
     let pair = |a: &str, b: &str| vec![a.to_string(), b.to_string()];

@@ -1,50 +1,8 @@
 //! The plant process's counters and latency histograms (hdrhistogram, allocation-free once
 //! created), published in its status and printed at exit.
 
-use hdrhistogram::Histogram;
-use schemas::wire::{PlantStatus, Quantiles};
-
-/// Latencies are recorded from 1 ns to 100 s with 2 significant digits (1 % resolution):
-/// reading quantiles walks every bucket, and the status reads six histograms ten times a
-/// second inside the real-time loop — with 3 digits that walk took milliseconds.
-fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 100_000_000_000, 2).expect("constant, valid bounds")
-}
-
-/// A latency histogram with its quantiles.
-#[derive(Clone, Debug)]
-pub struct Latency(Histogram<u64>);
-
-impl Default for Latency {
-    fn default() -> Self {
-        Self(histogram())
-    }
-}
-
-impl Latency {
-    /// Records `ns` (saturating at the bounds).
-    pub fn record(&mut self, ns: u64) {
-        self.0.saturating_record(ns.max(1));
-    }
-
-    /// p50, p99, p99.9 in ns (zeros when empty).
-    pub fn quantiles(&self) -> Quantiles {
-        if self.0.is_empty() {
-            return [0; 3];
-        }
-        [0.5, 0.99, 0.999].map(|q| self.0.value_at_quantile(q))
-    }
-
-    /// Samples recorded.
-    pub fn len(&self) -> u64 {
-        self.0.len()
-    }
-
-    /// Whether none was recorded.
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-}
+use gtm_runtime::Latency;
+use schemas::wire::PlantStatus;
 
 /// FAILSAFE episodes kept with their times; later ones are counted only.
 pub const FAILSAFE_LOG: usize = 64;

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use super::CliError;
-use crate::data::AircraftData;
-use crate::trim::{trim_level_flight, Trim, TrimRequest};
-use crate::{Model, ModelOptions};
+use plant::data::AircraftData;
+use plant::trim::{trim_level_flight, Trim, TrimRequest};
+use plant::{Model, ModelOptions};
 
 /// The model and flight condition of a command.
 #[derive(Clone, Debug)]

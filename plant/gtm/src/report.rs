@@ -7,11 +7,11 @@ use std::path::Path;
 use super::flight::{build_model, trim, FlightArgs};
 use super::linearize::linearization_environment;
 use super::CliError;
-use crate::linear::{eigenvalues, linearize, Eigenvalue};
-use crate::modal::{describe_modes, vacuum_modes};
-use crate::paper::{self, Table2Row, METRES_PER_FOOT, NEWTONS_PER_POUND};
-use crate::trim::Trim;
-use crate::Model;
+use plant::linear::{eigenvalues, linearize, Eigenvalue};
+use plant::modal::{describe_modes, vacuum_modes};
+use plant::paper::{self, Table2Row, METRES_PER_FOOT, NEWTONS_PER_POUND};
+use plant::trim::Trim;
+use plant::Model;
 
 /// Writes `out/report.md`, `out/eigenvalues.svg`, `out/trim_shape.svg` and `out/modes.svg`;
 /// returns a short summary for the terminal.
@@ -155,7 +155,7 @@ fn reduced_section(md: &mut String, t: &Trim) {
     );
 }
 
-fn modes_section(md: &mut String, described: &[crate::modal::ModeDescription]) {
+fn modes_section(md: &mut String, described: &[plant::modal::ModeDescription]) {
     let _ = writeln!(md, "## Vacuum modes, Fig. 3\n");
     let _ = writeln!(
         md,

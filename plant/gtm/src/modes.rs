@@ -6,10 +6,10 @@ use std::path::PathBuf;
 use serde_json::json;
 
 use super::CliError;
-use crate::data::AircraftData;
-use crate::modal::{describe_modes, vacuum_modes, ModeDescription};
-use crate::structure::mass::MassProperties;
-use crate::{Model, ModelOptions};
+use plant::data::AircraftData;
+use plant::modal::{describe_modes, vacuum_modes, ModeDescription};
+use plant::structure::mass::MassProperties;
+use plant::{Model, ModelOptions};
 
 /// Arguments of `gtm modes`.
 #[derive(Clone, Debug)]
