@@ -38,16 +38,14 @@ const WAIT: Duration = Duration::from_millis(2);
 const PLANT_SILENCE: Duration = Duration::from_secs(2);
 
 /// The GTM's MAVLink bridge: telemetry to a ground station, its commands to the controller.
+/// Of the scenario it reads the `[bridge]` section and `[plant.limits]` (which scale throttle
+/// and servos).
 #[derive(Debug, Parser)]
 #[command(name = "gtm-bridge", version)]
 pub struct BridgeArgs {
-    /// Flight scenario (TOML) whose `[bridge]` section configures the bridge (and whose
-    /// `[plant.limits]` scale throttle and servos); the built-in flight when absent.
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
-    /// iceoryx2 domain (the plant's).
-    #[arg(long, default_value = "gtm")]
-    pub prefix: String,
+    /// The arguments every process takes.
+    #[command(flatten)]
+    pub common: gtm_runtime::CommonArgs,
     /// Ground station address for telemetry, ip:port (the scenario's `bridge.gcs` when absent).
     #[arg(long)]
     pub gcs: Option<String>,
@@ -61,12 +59,6 @@ pub struct BridgeArgs {
     /// A file holding the 64-hex-digit MAVLink 2 signing key (instead of `bridge.signing_key`).
     #[arg(long, value_name = "FILE")]
     pub signing_key_file: Option<PathBuf>,
-    /// Directory for bridge_summary.json.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// No messages on stderr but errors.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 /// Why the bridge stopped with an error.
@@ -104,7 +96,7 @@ pub fn main() -> ExitCode {
 
 /// The configuration in force: the scenario's `[bridge]` with the command line's overrides.
 pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]), BridgeError> {
-    let scenario = match &args.scenario {
+    let scenario = match &args.common.scenario {
         Some(path) => ProcessSections::from_file(path).map_err(BridgeError::Setup)?,
         None => ProcessSections::default(),
     };
@@ -143,17 +135,17 @@ pub fn run(args: &BridgeArgs) -> Result<(), BridgeError> {
     let socket = UdpSocket::bind(bind).map_err(|e| BridgeError::Socket(format!("bind {bind}: {e}")))?;
     socket.set_nonblocking(true).map_err(|e| BridgeError::Socket(format!("{bind}: {e}")))?;
     let local = socket.local_addr().map_err(|e| BridgeError::Socket(e.to_string()))?;
-    if !args.quiet {
+    if !args.common.quiet {
         eprintln!(
             "gtm-bridge: MAVLink 2 on udp {local}, telemetry to {gcs}, system {}{}, iceoryx2 domain '{}'",
             config.system_id,
             if key.is_some() { ", signed" } else { "" },
-            args.prefix
+            args.common.prefix
         );
     }
-    let mut bridge = Bridge::new(&args.prefix, config, ranges, key, socket, gcs)?;
+    let mut bridge = Bridge::new(&args.common.prefix, config, ranges, key, socket, gcs)?;
     bridge.fly()?;
-    if let Some(dir) = &args.out {
+    if let Some(dir) = &args.common.out {
         gtm_runtime::write_json(&dir.join("bridge_summary.json"), &bridge.summary(local))
             .map_err(BridgeError::Setup)?;
     }

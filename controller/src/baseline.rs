@@ -88,7 +88,7 @@ use plant::data::AircraftData;
 use plant::dynamics::{ControlLimits, Controls, DynamicsError, Environment, StateLayout};
 use plant::frames::STANDARD_GRAVITY;
 use plant::linear::{eigenvalues, linearize, EigenError};
-use plant::modal::{vacuum_modes, ModalError};
+use plant::modal::ModalError;
 use plant::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
 use plant::{Model, ModelError, ModelOptions, Support};
 
@@ -595,19 +595,17 @@ impl ModalProjection {
                 ),
             });
         }
-        let signs = canonical_mode_signs(model)?;
-        let mut rows = if model.is_reduced() {
-            DMatrix::identity(MODES, n_e)
+        // The plant's own projection (plant::modal::modal_projection): for the full model its
+        // first MODES rows; a reduced model's coordinates are the amplitudes up to sign.
+        let rows = if model.is_reduced() {
+            let mut rows = DMatrix::identity(MODES, n_e);
+            for (k, sign) in canonical_mode_signs(model)?.iter().enumerate() {
+                rows.row_mut(k).scale_mut(*sign);
+            }
+            rows
         } else {
-            let modes = vacuum_modes(model).map_err(DesignError::Modal)?;
-            let d = modes.shapes.view((modes.rigid_modes, modes.rigid_modes), (n_e, n_e)).into_owned();
-            let inverse =
-                d.try_inverse().ok_or(DesignError::Singular("the elastic rows of the vacuum modes"))?;
-            inverse.rows(0, MODES).into_owned()
+            model.modal_projection.rows(0, MODES).into_owned()
         };
-        for (k, sign) in signs.iter().enumerate() {
-            rows.row_mut(k).scale_mut(*sign);
-        }
         Ok(Self { rows })
     }
 
@@ -637,18 +635,18 @@ pub fn canonical_mode_signs(model: &Model) -> Result<[f64; MODES], DesignError> 
             reason: format!("mode signs need a free model with at least {MODES} elastic coordinates"),
         });
     }
-    let modes = vacuum_modes(model).map_err(DesignError::Modal)?;
+    let modes = &model.modes;
     // The signs of the amplitudes the plant publishes, η = P q_e (P its canonical projection);
     // a reduced model's coordinates are the amplitudes up to sign, so their signs are P's
     // diagonal.
     let mut signs = [1.0; MODES];
     if model.is_reduced() {
-        let projection = plant::sim::modal_projection(model, &modes);
+        let projection = &model.modal_projection;
         for (k, s) in signs.iter_mut().enumerate() {
             *s = projection[(k, k)].signum();
         }
     } else {
-        signs.copy_from_slice(&plant::modal::canonical_signs(model, &modes, MODES));
+        signs.copy_from_slice(&plant::modal::canonical_signs(model, modes, MODES));
     }
     Ok(signs)
 }

@@ -42,16 +42,12 @@ const POLL: Duration = Duration::from_millis(100);
 #[derive(Debug, Parser)]
 #[command(name = "gtm-controller", version)]
 pub struct ControllerArgs {
-    /// Flight scenario (TOML) giving the data set, model and flight condition; the built-in
-    /// flight when absent.
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// The arguments every process takes.
+    #[command(flatten)]
+    pub common: gtm_runtime::CommonArgs,
     /// Model order of the plant it designs for, 1–12 (the scenario's `[model] n` when absent).
     #[arg(long)]
     pub n: Option<usize>,
-    /// iceoryx2 domain (the plant's).
-    #[arg(long, default_value = "gtm")]
-    pub prefix: String,
     /// Control law: baseline, mrac or ocm (the scenario's `[controller] law` when absent).
     #[arg(long, value_parser = Law::parse)]
     pub law: Option<Law>,
@@ -66,9 +62,6 @@ pub struct ControllerArgs {
     /// Give up when no plant state arrives for this long, s.
     #[arg(long, default_value_t = 30.0)]
     pub connect_timeout: f64,
-    /// Directory for controller.csv and controller_summary.json.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
     /// Log every this many answered states.
     #[arg(long, default_value_t = 10)]
     pub log_every: u64,
@@ -76,9 +69,6 @@ pub struct ControllerArgs {
     /// normal priority otherwise).
     #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
     pub rt_priority: Option<i32>,
-    /// No messages on stderr but errors.
-    #[arg(long)]
-    pub quiet: bool,
     /// Do not fly: design the laws, estimate the time-delay margins of MRAC and OCM over a
     /// grid of Γ and ν on the linear design model with the elevator effectiveness halved
     /// (see `controller::margins`), write them as JSON to this file and exit.
@@ -206,8 +196,8 @@ pub const LOG_COLUMNS: [&str; LOG_WIDTH] = [
 ];
 
 fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
-    let (scenario, source, _) =
-        load_flight(args.scenario.as_deref(), args.n).map_err(|e| ControllerError::Setup(e.to_string()))?;
+    let (scenario, source, _) = load_flight(args.common.scenario.as_deref(), args.n)
+        .map_err(|e| ControllerError::Setup(e.to_string()))?;
     let law = args.law.unwrap_or(scenario.controller.law);
     let id = args.id.unwrap_or(std::process::id()).max(1);
     if args.id == Some(0) {
@@ -228,7 +218,7 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
     if let Some(path) = &args.margins {
         return write_margins(path, &design, &scenario.controller.adaptive);
     }
-    if !args.quiet {
+    if !args.common.quiet {
         eprintln!(
             "gtm-controller {id}: {} law designed on the reduced model (m = {}) in {:.2} s",
             law.name(),
@@ -251,10 +241,10 @@ fn run(args: &ControllerArgs) -> Result<(), ControllerError> {
         pin: c.pin_to_core,
     };
     let report = answer(args, id, &mut flight_law, wings, reference_wait, &waiting)?;
-    if !args.quiet {
+    if !args.common.quiet {
         print_report(id, &report);
     }
-    if let Some(out) = &args.out {
+    if let Some(out) = &args.common.out {
         write_outputs(out, &report)?;
     }
     Ok(())
@@ -331,7 +321,7 @@ fn answer(
     reference_wait_s: f64,
     waiting: &Waiting,
 ) -> Result<ControllerReport, ControllerError> {
-    let node = services::node(&args.prefix, &format!("gtm-controller-{id}"))?;
+    let node = services::node(&args.common.prefix, &format!("gtm-controller-{id}"))?;
     let ports = Ports {
         states: services::plant_state_receiver(&node, true)?,
         commands: services::command_sender(&node)?,
@@ -453,7 +443,7 @@ fn answer(
             report.plant_restarts += 1;
             epoch = next.authority_epoch + 1;
             status.epoch = epoch;
-            if !args.quiet {
+            if !args.common.quiet {
                 eprintln!(
                     "gtm-controller {id}: a new plant started (state {} at t = {:.3} s); claiming it with epoch {epoch}",
                     next.header.sequence, next.header.sim_time_s

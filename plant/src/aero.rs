@@ -20,7 +20,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::data::{AeroData, AircraftData, ControlInput};
+use crate::data::{AeroData, AircraftData, SurfaceInput};
 use crate::structure::quadrature::{beam_rule, QuadratureOptions};
 use crate::structure::Structure;
 
@@ -148,11 +148,11 @@ struct StripSpec {
 }
 
 /// Index of a control input in the control vector's surface part (aileron, elevator, rudder).
-pub fn surface_index(input: ControlInput) -> usize {
+pub fn surface_index(input: SurfaceInput) -> usize {
     match input {
-        ControlInput::Aileron => 0,
-        ControlInput::Elevator => 1,
-        ControlInput::Rudder => 2,
+        SurfaceInput::Aileron => 0,
+        SurfaceInput::Elevator => 1,
+        SurfaceInput::Rudder => 2,
     }
 }
 

@@ -11,12 +11,16 @@ use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
 use crate::model::{Model, Support};
 use crate::structure::kinematics::{BeamGeometry, Skeleton};
+use crate::structure::Structure;
 
 /// A modal analysis that cannot be carried out.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ModalError {
     /// The mass matrix is not positive definite (Cholesky failed).
     MassNotPositiveDefinite,
+    /// The elastic rows of the elastic modes are singular: no modal amplitudes from the
+    /// elastic coordinates.
+    SingularElasticRows,
     /// More modes were asked for than exist.
     TooManyModes {
         /// Modes asked for.
@@ -30,6 +34,9 @@ impl fmt::Display for ModalError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::MassNotPositiveDefinite => write!(f, "the mass matrix M0 is not positive definite"),
+            Self::SingularElasticRows => {
+                write!(f, "the elastic rows of the elastic vacuum modes are singular")
+            }
             Self::TooManyModes { requested, available } => {
                 write!(f, "{requested} elastic modes requested, the model has {available}")
             }
@@ -100,12 +107,17 @@ pub fn symmetric_definite_eigen(
     Ok((values, shapes))
 }
 
-/// The vacuum modes of `model` (Eqs. 36–38).
+/// The vacuum modes of `model` (Eqs. 36–38), solved afresh: a model holds its own in
+/// [`Model::modes`], solved once when it was built.
 pub fn vacuum_modes(model: &Model) -> Result<VacuumModes, ModalError> {
-    let s = &model.structure;
+    vacuum_modes_of(&model.structure, model.options.support)
+}
+
+/// The vacuum modes of structure `s` with `support` (Eqs. 36–38).
+pub fn vacuum_modes_of(s: &Structure, support: Support) -> Result<VacuumModes, ModalError> {
     let n_e = s.n_e();
     let m0 = s.mass.m0();
-    let (values, shapes) = match model.options.support {
+    let (values, shapes) = match support {
         Support::Free => {
             let mut k = DMatrix::zeros(6 + n_e, 6 + n_e);
             k.view_mut((6, 6), (n_e, n_e)).copy_from(&s.stiffness);
@@ -115,7 +127,7 @@ pub fn vacuum_modes(model: &Model) -> Result<VacuumModes, ModalError> {
             symmetric_definite_eigen(&s.stiffness, &m0.view((6, 6), (n_e, n_e)).into_owned())?
         }
     };
-    let rigid_modes = if model.options.support == Support::Free { 6 } else { 0 };
+    let rigid_modes = if support == Support::Free { 6 } else { 0 };
     Ok(VacuumModes { omega_squared: values, shapes, rigid_modes })
 }
 
@@ -329,4 +341,21 @@ pub fn canonical_signs(model: &Model, modes: &VacuumModes, count: usize) -> Vec<
             tips.iter().find(|t| t.abs() > SIGN_THRESHOLD * largest).map_or(1.0, |t| t.signum())
         })
         .collect()
+}
+
+/// The logged modal amplitudes from the elastic coordinates, η = P q_e with P = S D⁻¹ (its
+/// first [`crate::sim::LOGGED_MODES`] rows): D the elastic rows of the elastic modes and S
+/// their canonical signs ([`canonical_signs`]), so that the amplitudes mean the same for every
+/// n and for the full and the reduced model (docs/model.md §8). [`Model::modal_projection`]
+/// holds the model's own.
+pub fn modal_projection(model: &Model, modes: &VacuumModes) -> Result<DMatrix<f64>, ModalError> {
+    let n_e = model.n_e();
+    let logged = crate::sim::LOGGED_MODES;
+    let d = modes.shapes.view((modes.rigid_modes, modes.rigid_modes), (n_e, n_e)).into_owned();
+    let inverse = d.try_inverse().ok_or(ModalError::SingularElasticRows)?;
+    let mut projection = inverse.rows(0, n_e.min(logged)).into_owned();
+    for (k, sign) in canonical_signs(model, modes, logged).iter().enumerate() {
+        projection.row_mut(k).scale_mut(*sign);
+    }
+    Ok(projection)
 }

@@ -10,7 +10,7 @@ use nalgebra::DMatrix;
 use crate::aero::{AeroGeometryError, StripSet};
 use crate::data::AircraftData;
 use crate::dynamics::{BeamSensor, Engine};
-use crate::modal::{vacuum_modes, ModalError};
+use crate::modal::{modal_projection, vacuum_modes_of, ModalError, VacuumModes};
 use crate::structure::quadrature::QuadratureOptions;
 use crate::structure::shape::MAX_SHAPE_FUNCTIONS;
 use crate::structure::Structure;
@@ -140,6 +140,11 @@ pub struct Model {
     pub sensors: Vec<BeamSensor>,
     /// Structural damping D (N_e × N_e) when ζ_s > 0.
     pub damping: Option<DMatrix<f64>>,
+    /// The vacuum modes (docs/model.md §8), solved once when the model is built.
+    pub modes: VacuumModes,
+    /// η = P q_e, the logged modal amplitudes from the elastic coordinates
+    /// ([`crate::modal::modal_projection`]).
+    pub modal_projection: DMatrix<f64>,
 }
 
 impl Model {
@@ -152,10 +157,38 @@ impl Model {
             .map_err(ModelError::Aero)?;
         let engines = Engine::all(&data, &structure);
         let sensors = BeamSensor::all(&data, &structure);
-        let mut model = Self { data, options, structure, aero, engines, sensors, damping: None };
+        let model = Self::with_modes(data, options, structure, aero, engines, sensors, None)?;
         if options.structural_damping_ratio > 0.0 {
-            model.damping = Some(modal_damping(&model, options.structural_damping_ratio)?);
+            let damping = modal_damping(&model, options.structural_damping_ratio);
+            return Ok(Self { damping: Some(damping), ..model });
         }
+        Ok(model)
+    }
+
+    /// The model of these parts, with its vacuum modes solved and its modal projection.
+    fn with_modes(
+        data: AircraftData,
+        options: ModelOptions,
+        structure: Structure,
+        aero: StripSet,
+        engines: Vec<Engine>,
+        sensors: Vec<BeamSensor>,
+        damping: Option<DMatrix<f64>>,
+    ) -> Result<Self, ModelError> {
+        let modes = vacuum_modes_of(&structure, options.support).map_err(ModelError::Modal)?;
+        let empty = DMatrix::zeros(0, 0);
+        let mut model = Self {
+            data,
+            options,
+            structure,
+            aero,
+            engines,
+            sensors,
+            damping,
+            modes,
+            modal_projection: empty,
+        };
+        model.modal_projection = modal_projection(&model, &model.modes).map_err(ModelError::Modal)?;
         Ok(model)
     }
 
@@ -176,22 +209,22 @@ impl Model {
     /// The reduced model on the first `m` elastic vacuum modes (docs/model.md §9): the same
     /// model in the basis q_e = D_e ζ.
     pub fn reduced(&self, m: usize) -> Result<Self, ModelError> {
-        let modes = vacuum_modes(self).map_err(ModelError::Modal)?;
-        let basis = modes.reduced_basis(m).map_err(ModelError::Modal)?;
-        Ok(self.in_basis(&basis))
+        let basis = self.modes.reduced_basis(m).map_err(ModelError::Modal)?;
+        self.in_basis(&basis)
     }
 
-    /// The same model in the elastic basis q_e = D ζ (one code path for full and reduced).
-    pub fn in_basis(&self, d: &DMatrix<f64>) -> Self {
-        Self {
-            data: self.data.clone(),
-            options: self.options,
-            structure: self.structure.in_basis(d),
-            aero: self.aero.in_basis(d),
-            engines: self.engines.iter().map(|e| e.in_basis(d)).collect(),
-            sensors: self.sensors.iter().map(|s| s.in_basis(d)).collect(),
-            damping: self.damping.as_ref().map(|c| d.transpose() * c * d),
-        }
+    /// The same model in the elastic basis q_e = D ζ (one code path for full and reduced),
+    /// with the vacuum modes solved in that basis.
+    pub fn in_basis(&self, d: &DMatrix<f64>) -> Result<Self, ModelError> {
+        Self::with_modes(
+            self.data.clone(),
+            self.options,
+            self.structure.in_basis(d),
+            self.aero.in_basis(d),
+            self.engines.iter().map(|e| e.in_basis(d)).collect(),
+            self.sensors.iter().map(|s| s.in_basis(d)).collect(),
+            self.damping.as_ref().map(|c| d.transpose() * c * d),
+        )
     }
 
     /// Number of elastic coordinates N_e.
@@ -212,8 +245,8 @@ impl Model {
 
 /// D = Σ_k 2 ζ ω_k (M₀ φ_k)_e (M₀ φ_k)_eᵀ over the elastic vacuum modes: modal damping ζ of
 /// every mode, in the elastic rows (docs/model.md §5).
-fn modal_damping(model: &Model, zeta: f64) -> Result<DMatrix<f64>, ModelError> {
-    let modes = vacuum_modes(model).map_err(ModelError::Modal)?;
+fn modal_damping(model: &Model, zeta: f64) -> DMatrix<f64> {
+    let modes = &model.modes;
     let n_e = model.n_e();
     let m_phi = model.structure.mass.m0() * &modes.shapes;
     let first = m_phi.nrows() - n_e;
@@ -223,5 +256,5 @@ fn modal_damping(model: &Model, zeta: f64) -> Result<DMatrix<f64>, ModelError> {
         let omega = modes.omega_squared[k].max(0.0).sqrt();
         d += column * column.transpose() * (2.0 * zeta * omega);
     }
-    Ok(d)
+    d
 }

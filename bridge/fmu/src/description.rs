@@ -23,6 +23,7 @@
 use std::fmt::Write as _;
 
 use plant::dynamics::Controls;
+use plant::sim::signals::{log_signals, Signal, CONTROL_UNITS};
 
 /// The FMU's model identifier: the shared library's base name.
 pub const MODEL_IDENTIFIER: &str = "gtm_fmu";
@@ -33,27 +34,6 @@ pub const GTM_BEAMS: [&str; 6] =
 
 /// Elastic modal amplitudes among the outputs.
 pub const OUTPUT_MODES: usize = 8;
-
-/// The state and derived columns of the log, after time.
-const STATE_OUTPUTS: [(&str, &str); 17] = [
-    ("X_m", "North position of the body origin"),
-    ("Y_m", "East position of the body origin"),
-    ("altitude_m", "Altitude of the body origin (-Z), ISA"),
-    ("phi_rad", "Bank angle"),
-    ("theta_rad", "Pitch attitude"),
-    ("psi_rad", "Heading"),
-    ("u_m_s", "Body-axis velocity u of the body origin"),
-    ("v_m_s", "Body-axis velocity v of the body origin"),
-    ("w_m_s", "Body-axis velocity w of the body origin"),
-    ("p_rad_s", "Roll rate"),
-    ("q_rad_s", "Pitch rate"),
-    ("r_rad_s", "Yaw rate"),
-    ("alpha_rad", "Angle of attack"),
-    ("beta_rad", "Sideslip angle"),
-    ("airspeed_m_s", "True airspeed at the body origin"),
-    ("mach", "Mach number"),
-    ("load_factor", "Load factor n_z"),
-];
 
 /// The outputs beyond the log's columns (`dynamics::outputs`), after them.
 pub const EXTRA_OUTPUTS: [(&str, &str, &str); 8] = [
@@ -169,55 +149,27 @@ impl FmiVersion {
     }
 }
 
-/// The unit of a log column from its suffix.
-fn unit_of(name: &str) -> &'static str {
-    for (suffix, unit) in
-        [("_rad_s", "rad/s"), ("_m_s", "m/s"), ("_rad", "rad"), ("_Nm", "N.m"), ("_N", "N"), ("_m", "m")]
-    {
-        if name.ends_with(suffix) {
-            return unit;
-        }
-    }
-    ""
+/// The outputs: the log's signals after time for the notional GTM
+/// (`plant::sim::signals::log_signals`), then [`EXTRA_OUTPUTS`].
+pub fn outputs() -> Vec<Signal> {
+    let mut signals = log_signals(GTM_BEAMS.iter().copied(), OUTPUT_MODES);
+    signals.remove(0);
+    signals.extend(EXTRA_OUTPUTS.iter().map(|(name, unit, description)| Signal {
+        name: name.to_string(),
+        unit,
+        description: description.to_string(),
+    }));
+    signals
 }
 
-/// The outputs' names: the log's columns after time for the notional GTM, then
-/// [`EXTRA_OUTPUTS`].
+/// The outputs' names ([`outputs`]).
 pub fn output_names() -> Vec<String> {
-    let mut names: Vec<String> = STATE_OUTPUTS.iter().map(|(n, _)| n.to_string()).collect();
-    names.extend(Controls::NAMES.iter().map(|s| s.to_string()));
-    names.extend(GTM_BEAMS.iter().map(|b| format!("tip_deflection_{b}_m")));
-    names.extend(GTM_BEAMS.iter().map(|b| format!("root_bending_moment_{b}_Nm")));
-    names.extend((0..OUTPUT_MODES).map(|k| format!("mode{}_amplitude", k + 7)));
-    names.extend(EXTRA_OUTPUTS.iter().map(|(n, _, _)| n.to_string()));
-    names
+    outputs().into_iter().map(|s| s.name).collect()
 }
 
 /// The number of outputs that are log columns (the first ones).
 pub fn log_outputs() -> usize {
-    output_names().len() - EXTRA_OUTPUTS.len()
-}
-
-fn output_description(name: &str) -> String {
-    if let Some((_, d)) = STATE_OUTPUTS.iter().find(|(n, _)| *n == name) {
-        return d.to_string();
-    }
-    if let Some((_, _, d)) = EXTRA_OUTPUTS.iter().find(|(n, _, _)| *n == name) {
-        return d.to_string();
-    }
-    if Controls::NAMES.contains(&name) {
-        return format!("Applied control {} (trim plus input)", name.rsplit_once('_').map_or(name, |p| p.0));
-    }
-    if let Some(beam) = name.strip_prefix("tip_deflection_").and_then(|b| b.strip_suffix("_m")) {
-        return format!("Tip deflection of the {} along its own z axis", beam.replace('_', " "));
-    }
-    if let Some(beam) = name.strip_prefix("root_bending_moment_").and_then(|b| b.strip_suffix("_Nm")) {
-        return format!("Root bending moment EI w''(0) of the {}", beam.replace('_', " "));
-    }
-    format!(
-        "Amplitude of elastic vacuum mode {} (M0-normalized)",
-        name.trim_start_matches("mode").trim_end_matches("_amplitude")
-    )
+    outputs().len() - EXTRA_OUTPUTS.len()
 }
 
 /// Every variable, in the order of `modelDescription.xml`.
@@ -279,21 +231,12 @@ pub fn variables() -> Vec<Variable> {
     for (k, (name, unit, d)) in trims.iter().enumerate() {
         v.push(var(name, vr::TRIM + k as u32, CalculatedParameter, Start::RealCalculated, unit, d));
     }
-    for (k, control) in Controls::NAMES.iter().enumerate() {
+    for (k, (control, unit)) in Controls::NAMES.iter().zip(CONTROL_UNITS).enumerate() {
         let d = format!("Control increment on the trim value, held over each communication step ({control})");
-        v.push(var(
-            &format!("delta_{control}"),
-            vr::INPUTS + k as u32,
-            Input,
-            Start::Real(0.0),
-            unit_of(control),
-            &d,
-        ));
+        v.push(var(&format!("delta_{control}"), vr::INPUTS + k as u32, Input, Start::Real(0.0), unit, &d));
     }
-    for (k, name) in output_names().iter().enumerate() {
-        let d = output_description(name);
-        let unit = EXTRA_OUTPUTS.iter().find(|(n, _, _)| n == name).map_or_else(|| unit_of(name), |e| e.1);
-        v.push(var(name, vr::OUTPUTS + k as u32, Output, Start::RealCalculated, unit, &d));
+    for (k, o) in outputs().iter().enumerate() {
+        v.push(var(&o.name, vr::OUTPUTS + k as u32, Output, Start::RealCalculated, o.unit, &o.description));
     }
     v
 }

@@ -16,7 +16,6 @@ use crate::description::{self as fmi, vr};
 use nalgebra::{DMatrix, DVector};
 use plant::dynamics::{outputs, Controls, Scratch};
 use plant::integrate::{Handoff, MultiRate, MultiRateOptions};
-use plant::modal::vacuum_modes;
 use plant::sim::{self, scenario::Scenario, Prepared};
 
 /// fmi2Status values.
@@ -290,8 +289,7 @@ impl Instance {
         let x0 = sim::initial_state(&prepared);
         let integrator = MultiRate::new(model, &x0, &prepared.trim.controls, &env, options)
             .map_err(|e| error(format!("integrator: {e}")))?;
-        let modes = vacuum_modes(model).map_err(|e| error(format!("vacuum modes: {e}")))?;
-        let projection = sim::modal_projection(model, &modes);
+        let projection = model.modal_projection.clone();
         let names = fmi::output_names();
         let slots = sim::log_columns(model)[1..].iter().map(|c| names.iter().position(|n| n == c)).collect();
         Ok(Flight {

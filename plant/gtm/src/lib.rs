@@ -21,8 +21,6 @@ use plant::data::DataError;
 use plant::modal::ModalError;
 use plant::model::ModelError;
 
-pub use gtm_runtime::{note, progress, progress_done};
-
 /// Why a command failed.
 #[derive(Debug)]
 pub enum CliError {

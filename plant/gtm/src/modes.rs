@@ -7,7 +7,7 @@ use serde_json::json;
 
 use super::CliError;
 use plant::data::AircraftData;
-use plant::modal::{describe_modes, vacuum_modes, ModeDescription};
+use plant::modal::{describe_modes, ModeDescription};
 use plant::structure::mass::MassProperties;
 use plant::{Model, ModelOptions};
 
@@ -30,11 +30,11 @@ pub struct ModesArgs {
 pub fn run_modes(args: &ModesArgs) -> Result<String, CliError> {
     let data = AircraftData::from_file_or_gtm(args.data.as_deref())?;
     let model = Model::build(data, ModelOptions::with_n(args.n))?;
-    let modes = vacuum_modes(&model)?;
-    let described = describe_modes(&model, &modes);
+    let modes = &model.modes;
+    let described = describe_modes(&model, modes);
     let props = model.structure.mass.mass_properties(&nalgebra::DVector::zeros(model.n_e()));
     if let Some(path) = &args.plot {
-        crate::plot::mode_shapes(&model, &modes, &described, path)?;
+        crate::plot::mode_shapes(&model, modes, &described, path)?;
     }
     Ok(if args.json {
         modes_json(&model, &modes.omega_squared, &described, &props)

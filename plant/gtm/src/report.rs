@@ -8,7 +8,7 @@ use super::flight::{build_model, trim, FlightArgs};
 use super::linearize::linearization_environment;
 use super::CliError;
 use plant::linear::{eigenvalues, linearize, Eigenvalue};
-use plant::modal::{describe_modes, vacuum_modes};
+use plant::modal::describe_modes;
 use plant::paper::{self, Table2Row, METRES_PER_FOOT, NEWTONS_PER_POUND};
 use plant::trim::Trim;
 use plant::Model;
@@ -25,10 +25,10 @@ pub fn run_report(args: &FlightArgs, out: &Path) -> Result<String, CliError> {
     let env = linearization_environment(true, args.altitude_m);
     let lin = linearize(&full, &full_trim.state, &full_trim.controls, &env, super::linearize::DEFAULT_STEP)?;
     let values = eigenvalues(&lin.a)?;
-    let modes = vacuum_modes(&full)?;
-    let described = describe_modes(&full, &modes);
+    let modes = &full.modes;
+    let described = describe_modes(&full, modes);
 
-    crate::plot::mode_shapes(&full, &modes, &described, &out.join("modes.svg"))?;
+    crate::plot::mode_shapes(&full, modes, &described, &out.join("modes.svg"))?;
     let scale = crate::plot::deformed_shape(
         &full,
         &full_trim.q_e,

@@ -1,7 +1,7 @@
 //! `gtm sim`: runs a scenario in-process and writes log.csv, summary.json and plots.
 
 use std::fmt::Write as _;
-use std::io::{IsTerminal, Write as _};
+
 use std::path::Path;
 
 use serde_json::json;
@@ -16,23 +16,11 @@ pub fn run_sim(scenario_path: &Path, out: &Path) -> Result<String, CliError> {
     let source = scenario_path.display().to_string();
     let base = scenario_path.parent().unwrap_or(Path::new("."));
     let prepared = prepare(scenario, &source, base).map_err(CliError::Sim)?;
-    let interactive = std::io::stderr().is_terminal();
-    let mut progress = |fraction: f64| {
-        if interactive {
-            let filled = (fraction * 40.0).round() as usize;
-            eprint!(
-                "\r[{}{}] {:>3.0}%",
-                "#".repeat(filled),
-                " ".repeat(40 - filled.min(40)),
-                100.0 * fraction
-            );
-            let _ = std::io::stderr().flush();
-        }
-    };
-    let (log, summary) = run(&prepared, &mut progress).map_err(CliError::Sim)?;
-    if interactive {
-        eprintln!();
-    }
+    let duration_s = prepared.scenario.duration_s;
+    let mut bar = gtm_runtime::Progress::new("gtm sim", duration_s, "s");
+    let (log, summary) =
+        run(&prepared, &mut |fraction| bar.set(fraction * duration_s)).map_err(CliError::Sim)?;
+    bar.finish();
     let output = |e: std::io::Error, p: &Path| CliError::Output {
         path: p.display().to_string(),
         reason: e.to_string(),

@@ -248,6 +248,8 @@ pub struct Supervisor {
     /// the flight's end, or another holder (a handover).
     left: Vec<Handover>,
     seen: Supervision,
+    /// The flight's progress while [`Supervisor::run`] watches it.
+    progress: Option<gtm_runtime::Progress>,
 }
 
 /// Why a process ended, in words: "exit code 3", "signal 9 (SIGKILL)".
@@ -300,6 +302,14 @@ fn signal(child: &Child, signal: i32) {
     unsafe { libc::kill(child.id() as i32, signal) };
 }
 
+/// A message on a line of its own (above the progress bar while there is one).
+fn note(progress: &Option<gtm_runtime::Progress>, line: &str) {
+    match progress {
+        Some(p) => p.note(line),
+        None => eprintln!("{line}"),
+    }
+}
+
 impl Supervisor {
     /// Starts the processes in the order given (a controller before the plant, so that it
     /// is ready for the first state) and supervises them by `policy`.
@@ -313,6 +323,7 @@ impl Supervisor {
             failsafe_since: None,
             left: Vec::new(),
             seen: Supervision::default(),
+            progress: None,
         };
         for (role, recipe) in processes {
             let child = spawn(role, &recipe, 1)?;
@@ -341,15 +352,14 @@ impl Supervisor {
         status: &services::Receiver<PlantStatus>,
         duration_s: f64,
     ) -> Result<Supervision, CliError> {
-        let mut next_report = duration_s / 10.0;
+        self.progress = Some(gtm_runtime::Progress::new("gtm fly", duration_s, "s"));
         let mut stopping: Option<Instant> = None;
         loop {
             reference.refresh();
             status.refresh();
             while let Ok(Some(s)) = status.try_receive() {
-                if s.header.sim_time_s >= next_report {
-                    super::progress(&format!("  t = {:5.1} s of {duration_s:.0} s", s.header.sim_time_s));
-                    next_report += duration_s / 10.0;
+                if let Some(p) = &mut self.progress {
+                    p.set(s.header.sim_time_s);
                 }
                 self.observe(s);
             }
@@ -378,7 +388,9 @@ impl Supervisor {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        super::progress_done();
+        if let Some(p) = self.progress.take() {
+            p.finish();
+        }
         let generation = |role| self.member(role).map_or(0, |m| m.generation);
         self.seen.generations = (generation(Role::Controller), generation(Role::Bridge));
         self.seen.plant_exit = self.member(Role::Plant).and_then(|m| m.exit);
@@ -428,10 +440,13 @@ impl Supervisor {
         } else if s.authority_controller != 0 {
             for mut h in self.left.extract_if(.., |h| h.pid != s.authority_controller) {
                 h.holder = Some((s.authority_controller, s.authority_epoch));
-                super::note(&format!(
-                    "gtm fly: controller {} handed over to controller {} (epoch {})",
-                    h.pid, s.authority_controller, s.authority_epoch
-                ));
+                note(
+                    &self.progress,
+                    &format!(
+                        "gtm fly: controller {} handed over to controller {} (epoch {})",
+                        h.pid, s.authority_controller, s.authority_epoch
+                    ),
+                );
                 self.seen.handovers.push(h);
             }
         }
@@ -484,7 +499,7 @@ impl Supervisor {
                     )
                 }
             };
-            super::note(&format!("gtm fly: {}", self.seen.episodes[episode].what));
+            note(&self.progress, &format!("gtm fly: {}", self.seen.episodes[episode].what));
             self.schedule_restart(k, episode);
         }
         Ok(())
@@ -504,10 +519,10 @@ impl Supervisor {
                 _ => format!("restart limit reached ({limit})"),
             };
             let going_on = if m.role == Role::Controller { "in FAILSAFE" } else { "without telemetry" };
-            super::note(&format!(
-                "gtm fly: {} not restarted ({why}); the flight goes on {going_on}",
-                m.role.name()
-            ));
+            note(
+                &self.progress,
+                &format!("gtm fly: {} not restarted ({why}); the flight goes on {going_on}", m.role.name()),
+            );
             self.seen.episodes[episode].not_restarted = Some(why);
         }
     }
@@ -556,7 +571,7 @@ impl Supervisor {
                     "the plant in FAILSAFE for {:.2} s with no controller of gtm fly running (the one swapped in has gone)",
                     (now - since).as_secs_f64()
                 );
-                super::note(&format!("gtm fly: {what}"));
+                note(&self.progress, &format!("gtm fly: {what}"));
                 let e = self.record(Role::Controller, what, 0, generation);
                 self.schedule_restart(k, e);
             }
@@ -577,17 +592,17 @@ impl Supervisor {
             let child = match spawn(m.role, &m.recipe, generation) {
                 Ok(child) => child,
                 Err(e) => {
-                    super::note(&format!("gtm fly: {} not restarted: {e}", m.role.name()));
+                    note(&self.progress, &format!("gtm fly: {} not restarted: {e}", m.role.name()));
                     (m.restart_at, m.gave_up) = (None, true);
                     self.seen.episodes[episode].not_restarted = Some(e.to_string());
                     continue;
                 }
             };
             let pid = child.id();
-            super::note(&format!(
-                "gtm fly: {} restarted (generation {generation}, pid {pid})",
-                m.role.name()
-            ));
+            note(
+                &self.progress,
+                &format!("gtm fly: {} restarted (generation {generation}, pid {pid})", m.role.name()),
+            );
             (m.child, m.generation, m.started, m.claimed, m.restart_at, m.exit) =
                 (Some(child), generation, Instant::now(), false, None, None);
             self.seen.episodes[episode].restart =

@@ -35,7 +35,6 @@ use schemas::wire::{
 use gate::CommandGate;
 use plant::dynamics::{air_data, Controls, Environment, RigidState, StateLayout};
 use plant::integrate::{Handoff, MultiRate, MultiRateOptions, StepTimes};
-use plant::modal::vacuum_modes;
 use plant::sim::inputs::controls_at;
 use plant::sim::{self, Prepared, SimError};
 use stats::Stats;
@@ -227,8 +226,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
     }
     let node = services::node(run.prefix, "gtm-plant")?;
     let env = p.environment();
-    let modes = vacuum_modes(&p.model).map_err(|e| SimError::Model(plant::model::ModelError::Modal(e)))?;
-    let projection = sim::modal_projection(&p.model, &modes);
+    let projection = p.model.modal_projection.clone();
     let runtime = p.scenario.plant;
     let ranges = runtime.command_limits().ranges();
     let mut plant = Plant {
@@ -307,6 +305,7 @@ impl Plant<'_> {
         }
         let period = 1.0 / options.coupling_rate_hz;
         let steps = (run.duration_s / period).round() as u64;
+        let mut progress = run.verbose.then(|| gtm_runtime::Progress::new("gtm-plant", run.duration_s, "s"));
         let log_every = ((options.coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
         let status_every = ((options.coupling_rate_hz / self.runtime.status_rate_hz).round() as u64).max(1);
         let columns = sim::log_columns(model);
@@ -402,12 +401,8 @@ impl Plant<'_> {
             if k % status_every == 0 {
                 self.publish_status(k as f64 * period, false)?;
             }
-            if run.verbose && k % (steps / 20).max(1) == 0 {
-                gtm_runtime::progress(&format!(
-                    "gtm-plant: {:5.1} s of {:.1} s",
-                    k as f64 * period,
-                    run.duration_s
-                ));
+            if let Some(p) = progress.as_mut().filter(|_| k % (steps / 100).max(1) == 0) {
+                p.set(k as f64 * period);
             }
             self.stats.integrator_step.record(integrated.as_nanos() as u64);
             self.stats.publishing.record(self.sending.as_nanos() as u64);
@@ -429,8 +424,8 @@ impl Plant<'_> {
         }
         let wall = started.map_or(0.0, |s| s.elapsed().as_secs_f64());
         self.publish_status(k as f64 * period, true)?;
-        if run.verbose {
-            gtm_runtime::progress_done();
+        if let Some(p) = &progress {
+            p.finish();
         }
         let (omega_macro, omega_elastic) = integrator.stiffest_omega_h();
         Ok(PlantReport {
@@ -703,19 +698,27 @@ impl Plant<'_> {
     }
 }
 
-/// One log row from the state sample and the controls applied from it (the columns of
-/// [`sim::log_columns`]).
+/// One log row ([`sim::log_signals`]) from the state sample and the controls applied from it.
 fn push_log_row(rows: &mut Vec<f64>, s: &PlantState, u: &Controls) {
-    rows.extend_from_slice(&[s.header.sim_time_s, s.position_ned_m[0], s.position_ned_m[1], s.altitude_m]);
-    rows.extend_from_slice(&s.euler_rad);
-    rows.extend_from_slice(&s.body_velocity_m_s);
-    rows.extend_from_slice(&s.body_rates_rad_s);
-    rows.extend_from_slice(&[s.alpha_rad, s.beta_rad, s.airspeed_m_s, s.mach, s.load_factor]);
-    rows.extend_from_slice(&u.to_array());
     let beams = s.n_beams as usize;
-    rows.extend_from_slice(&s.tip_deflection_m[..beams]);
-    rows.extend_from_slice(&s.root_bending_moment_nm[..beams]);
-    rows.extend_from_slice(&s.modal_amplitude[..s.n_modes as usize]);
+    plant::sim::signals::SignalValues {
+        time_s: s.header.sim_time_s,
+        position_ned_m: s.position_ned_m,
+        altitude_m: s.altitude_m,
+        euler_rad: s.euler_rad,
+        body_velocity_m_s: s.body_velocity_m_s,
+        body_rates_rad_s: s.body_rates_rad_s,
+        alpha_rad: s.alpha_rad,
+        beta_rad: s.beta_rad,
+        airspeed_m_s: s.airspeed_m_s,
+        mach: s.mach,
+        load_factor: s.load_factor,
+        controls: u.to_array(),
+        tip_deflection_m: &s.tip_deflection_m[..beams],
+        root_bending_moment_nm: &s.root_bending_moment_nm[..beams],
+        modal_amplitude: &s.modal_amplitude[..s.n_modes as usize],
+    }
+    .push_row(rows);
 }
 
 /// The run's summary (written as `plant_summary.json`).

@@ -3,7 +3,6 @@
 //! Exit codes: 0 the flight finished (or was stopped by SIGINT/SIGTERM and shut down cleanly),
 //! 1 an error (printed, naming the file, field or service), 2 bad arguments.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -16,32 +15,23 @@ use plant_process::{self as process, Mode, PlantError, PlantRun};
 #[derive(Debug, Parser)]
 #[command(name = "gtm-plant", version)]
 pub struct PlantArgs {
-    /// Flight scenario (TOML); the built-in 60 s flight when absent.
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// The arguments every process takes.
+    #[command(flatten)]
+    pub common: gtm_runtime::CommonArgs,
     /// Model order: shape functions per displacement, 1–12 (the scenario's `[model] n` when
     /// absent).
     #[arg(long)]
     pub n: Option<usize>,
-    /// iceoryx2 domain: the prefix of every shared-memory resource (processes must agree).
-    #[arg(long, default_value = "gtm")]
-    pub prefix: String,
     /// Timing mode.
     #[arg(long, value_enum, default_value = "realtime")]
     pub mode: Mode,
     /// Simulated duration, s (the scenario's when absent).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Directory for log.csv and plant_summary.json.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
     /// Real time: run the stepping loop and the elastic thread under SCHED_FIFO at this
     /// priority (1–99; needs root or CAP_SYS_NICE, goes on at normal priority otherwise).
     #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
     pub rt_priority: Option<i32>,
-    /// No progress or summary on stderr.
-    #[arg(long)]
-    pub quiet: bool,
 }
 
 /// Parses the arguments, runs the plant and reports.
@@ -50,7 +40,8 @@ fn main() -> ExitCode {
 }
 
 fn run(args: &PlantArgs) -> Result<(), PlantError> {
-    let (scenario, source, base) = plant::sim::scenario::load_flight(args.scenario.as_deref(), args.n)?;
+    let (scenario, source, base) =
+        plant::sim::scenario::load_flight(args.common.scenario.as_deref(), args.n)?;
     let duration_s = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => d,
         Some(d) => {
@@ -60,22 +51,22 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
     };
     let prepared = sim::prepare(scenario, &source, &base)?;
     gtm_runtime::request_priority("gtm-plant", args.rt_priority);
-    if let Some(out) = &args.out {
+    if let Some(out) = &args.common.out {
         std::fs::create_dir_all(out).map_err(|e| PlantError::Output(format!("{}: {e}", out.display())))?;
     }
-    let log = args.out.as_ref().map(|out| out.join("log.csv"));
+    let log = args.common.out.as_ref().map(|out| out.join("log.csv"));
     let report = process::run(&PlantRun {
         prepared: &prepared,
-        prefix: &args.prefix,
+        prefix: &args.common.prefix,
         mode: args.mode,
         duration_s,
-        verbose: !args.quiet,
+        verbose: !args.common.quiet,
         log: log.as_deref(),
     })?;
-    if !args.quiet {
+    if !args.common.quiet {
         process::print_summary(&report, args.mode);
     }
-    if let Some(out) = &args.out {
+    if let Some(out) = &args.common.out {
         write_outputs(out, &report, args.mode)?;
     }
     match report.diverged_at_s {

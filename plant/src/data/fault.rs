@@ -8,7 +8,7 @@
 
 use std::fmt;
 
-use super::{AircraftData, ComponentData, ControlInput, LiftFactor, Section};
+use super::{AircraftData, ComponentData, LiftFactor, Section, SurfaceInput};
 use crate::frames::direction_cosines;
 
 /// The component whose mass is redistributed to move the centre of gravity.
@@ -113,7 +113,7 @@ fn component<'a>(
 /// c_lδ → k c_lδ on every surface driven by the elevator (the two stabilizers).
 fn scale_elevator(data: &mut AircraftData, k: f64) {
     let surfaces = data.components.iter_mut().filter_map(|c| c.aero.as_mut()).flat_map(|a| &mut a.surfaces);
-    for s in surfaces.filter(|s| s.input == ControlInput::Elevator) {
+    for s in surfaces.filter(|s| s.input == SurfaceInput::Elevator) {
         s.cl_delta *= k;
     }
 }
@@ -246,7 +246,7 @@ mod tests {
             }
             if let (Some(aa), Some(ab)) = (&a.aero, &b.aero) {
                 for (x, y) in aa.surfaces.iter().zip(&ab.surfaces) {
-                    let k = if x.input == ControlInput::Elevator { 0.5 } else { 1.0 };
+                    let k = if x.input == SurfaceInput::Elevator { 0.5 } else { 1.0 };
                     assert_eq!(y.cl_delta, x.cl_delta * k, "{}", a.name);
                 }
             }

@@ -148,7 +148,7 @@ impl AeroData {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ControlSurface {
     /// Which input drives it.
-    pub input: ControlInput,
+    pub input: SurfaceInput,
     /// Start of the segment, fraction of L.
     pub from: f64,
     /// End of the segment, fraction of L.
@@ -159,7 +159,7 @@ pub struct ControlSurface {
 
 /// The control inputs u = [F_e, δa, δe, δr] that act on surfaces (docs/model.md §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum ControlInput {
+pub enum SurfaceInput {
     /// δa, positive rolls right.
     Aileron,
     /// δe, positive is trailing edge down.
@@ -168,7 +168,7 @@ pub enum ControlInput {
     Rudder,
 }
 
-impl ControlInput {
+impl SurfaceInput {
     /// The names accepted in data files.
     pub const NAMES: [&'static str; 3] = ["aileron", "elevator", "rudder"];
 

@@ -7,8 +7,8 @@
 use serde_json::{Map, Value};
 
 use super::{
-    AeroData, AircraftData, ComponentData, ControlInput, ControlSurface, DataError, FlightCondition,
-    LiftFactor, LumpedMass, Section,
+    AeroData, AircraftData, ComponentData, ControlSurface, DataError, FlightCondition, LiftFactor,
+    LumpedMass, Section, SurfaceInput,
 };
 
 /// Parses JSON text into [`AircraftData`] (structure only; see `validate` for the physics).
@@ -111,10 +111,10 @@ fn lift_factor(f: &mut Fields) -> Result<LiftFactor, DataError> {
 
 fn surface(f: &mut Fields) -> Result<ControlSurface, DataError> {
     let name = f.string("input")?;
-    let input = ControlInput::from_name(&name).ok_or_else(|| {
+    let input = SurfaceInput::from_name(&name).ok_or_else(|| {
         f.ctx.error(
             "input",
-            format!("unknown control input '{name}' (known: {})", ControlInput::NAMES.join(", ")),
+            format!("unknown control input '{name}' (known: {})", SurfaceInput::NAMES.join(", ")),
         )
     })?;
     let s = ControlSurface {

@@ -4,6 +4,7 @@
 
 pub mod inputs;
 pub mod scenario;
+pub mod signals;
 
 use std::fmt;
 use std::path::Path;
@@ -15,7 +16,6 @@ use crate::atmosphere::isa;
 use crate::data::{AircraftData, AircraftFault};
 use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Scratch, StateLayout};
 use crate::integrate::{DormandPrince, MultiRate, MultiRateError, MultiRateOptions, Rk4, Tolerances};
-use crate::modal::vacuum_modes;
 use crate::model::{Model, ModelError, ModelOptions};
 use crate::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
 use inputs::{
@@ -24,7 +24,7 @@ use inputs::{
 use scenario::{IntegratorKind, Scenario, ScenarioError};
 
 /// Elastic modal amplitudes written to the log.
-const LOGGED_MODES: usize = 8;
+pub use signals::LOGGED_MODES;
 
 /// Why a simulation could not run.
 #[derive(Debug)]
@@ -324,9 +324,8 @@ pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary)
     let macro_step = 1.0 / s.integrator.coupling_rate_hz;
     let steps = (s.duration_s / macro_step).round() as u64;
     let log_every = ((s.integrator.coupling_rate_hz / s.output.log_rate_hz).round() as u64).max(1);
-    let modes = vacuum_modes(model).map_err(|e| SimError::Model(ModelError::Modal(e)))?;
-    let omega_max = modes.omega_squared.last().copied().unwrap_or(0.0).max(0.0).sqrt();
-    let modal_projection = modal_projection(model, &modes);
+    let omega_max = model.modes.omega_squared.last().copied().unwrap_or(0.0).max(0.0).sqrt();
+    let modal_projection = &model.modal_projection;
     let (mut driver, integrator, inner_step) = driver_for(p, &x0, &env, macro_step)?;
     let mut log = Log { columns: log_columns(model), rows: Vec::new() };
     let mut scratch = Scratch::new(model);
@@ -337,7 +336,7 @@ pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary)
         let t = k as f64 * macro_step;
         let u = delay.pass(controls_at(&p.trim.controls, &p.inputs, t));
         if k % log_every == 0 {
-            log.rows.push(log_row(model, driver.state(), &u, &env, t, &modal_projection, &mut scratch)?);
+            log.rows.push(log_row(model, driver.state(), &u, &env, t, modal_projection, &mut scratch)?);
         }
         if k == steps {
             break;
@@ -409,55 +408,16 @@ pub fn initial_state(p: &Prepared) -> DVector<f64> {
     x
 }
 
-/// The first logged modal amplitudes from the elastic coordinates: η_k = s_k (D⁻¹ q_e)_k, D
-/// the elastic rows of the elastic modes and s_k their canonical signs
-/// ([`crate::modal::canonical_signs`]), so that the amplitudes mean the same for every n and
-/// for the full and the reduced model.
-pub fn modal_projection(model: &Model, modes: &crate::modal::VacuumModes) -> DMatrix<f64> {
-    let n_e = model.n_e();
-    let d = modes.shapes.view((6, 6), (n_e, n_e)).into_owned();
-    let inverse = d.try_inverse().unwrap_or_else(|| DMatrix::zeros(n_e, n_e));
-    let mut projection = inverse.rows(0, n_e.min(LOGGED_MODES)).into_owned();
-    for (k, sign) in crate::modal::canonical_signs(model, modes, LOGGED_MODES).iter().enumerate() {
-        projection.row_mut(k).scale_mut(*sign);
-    }
-    projection
+/// The log's signals for `model` ([`signals::log_signals`] with its sensors and up to
+/// [`LOGGED_MODES`] modal amplitudes).
+pub fn log_signals(model: &Model) -> Vec<signals::Signal> {
+    let components = model.sensors.iter().map(|s| s.component.as_str());
+    signals::log_signals(components, model.n_e().min(LOGGED_MODES))
 }
 
-/// The log's columns, units as suffixes.
+/// The log's columns, units as suffixes ([`log_signals`]' names).
 pub fn log_columns(model: &Model) -> Vec<String> {
-    let mut c: Vec<String> = [
-        "time_s",
-        "X_m",
-        "Y_m",
-        "altitude_m",
-        "phi_rad",
-        "theta_rad",
-        "psi_rad",
-        "u_m_s",
-        "v_m_s",
-        "w_m_s",
-        "p_rad_s",
-        "q_rad_s",
-        "r_rad_s",
-        "alpha_rad",
-        "beta_rad",
-        "airspeed_m_s",
-        "mach",
-        "load_factor",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    c.extend(Controls::NAMES.iter().map(|s| s.to_string()));
-    for s in &model.sensors {
-        c.push(format!("tip_deflection_{}_m", s.component));
-    }
-    for s in &model.sensors {
-        c.push(format!("root_bending_moment_{}_Nm", s.component));
-    }
-    c.extend((0..model.n_e().min(LOGGED_MODES)).map(|k| format!("mode{}_amplitude", k + 7)));
-    c
+    log_signals(model).into_iter().map(|s| s.name).collect()
 }
 
 /// One row of the log ([`log_columns`]) at state `x` with controls `u` at time `t`.
@@ -471,30 +431,27 @@ pub fn log_row(
     scratch: &mut Scratch,
 ) -> Result<Vec<f64>, SimError> {
     let o = outputs(model, x, u, env, t, scratch).map_err(SimError::Dynamics)?;
-    let mut row = vec![
-        t,
-        o.position_ned_m.x,
-        o.position_ned_m.y,
-        o.altitude_m,
-        o.euler_rad.x,
-        o.euler_rad.y,
-        o.euler_rad.z,
-        o.body_velocity_m_s.x,
-        o.body_velocity_m_s.y,
-        o.body_velocity_m_s.z,
-        o.body_rates_rad_s.x,
-        o.body_rates_rad_s.y,
-        o.body_rates_rad_s.z,
-        o.alpha_rad,
-        o.beta_rad,
-        o.airspeed_m_s,
-        o.mach,
-        o.load_factor,
-    ];
-    row.extend(u.to_array());
-    row.extend(o.tip_deflection_m.iter().map(|(_, v)| *v));
-    row.extend(o.root_bending_moment_nm.iter().map(|(_, v)| *v));
-    let q = x.rows(StateLayout::ELASTIC, model.n_e());
-    row.extend((modal_projection * q).iter());
+    let tip: Vec<f64> = o.tip_deflection_m.iter().map(|(_, v)| *v).collect();
+    let root: Vec<f64> = o.root_bending_moment_nm.iter().map(|(_, v)| *v).collect();
+    let modal = modal_projection * x.rows(StateLayout::ELASTIC, model.n_e());
+    let mut row = Vec::with_capacity(24 + tip.len() + root.len() + modal.len());
+    signals::SignalValues {
+        time_s: t,
+        position_ned_m: o.position_ned_m.into(),
+        altitude_m: o.altitude_m,
+        euler_rad: o.euler_rad.into(),
+        body_velocity_m_s: o.body_velocity_m_s.into(),
+        body_rates_rad_s: o.body_rates_rad_s.into(),
+        alpha_rad: o.alpha_rad,
+        beta_rad: o.beta_rad,
+        airspeed_m_s: o.airspeed_m_s,
+        mach: o.mach,
+        load_factor: o.load_factor,
+        controls: u.to_array(),
+        tip_deflection_m: &tip,
+        root_bending_moment_nm: &root,
+        modal_amplitude: modal.as_slice(),
+    }
+    .push_row(&mut row);
     Ok(row)
 }

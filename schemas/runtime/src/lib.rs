@@ -5,11 +5,31 @@
 
 use std::fmt;
 use std::io::IsTerminal;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use hdrhistogram::Histogram;
 use schemas::wire::Quantiles;
+
+/// The arguments every process binary takes (`gtm-plant`, `gtm-controller`, `gtm-bridge`),
+/// flattened into each one's own.
+#[derive(Clone, Debug, clap::Args)]
+pub struct CommonArgs {
+    /// Flight scenario (TOML): the data set, model, flight condition and the processes'
+    /// sections; the built-in 60 s flight when absent.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// iceoryx2 domain: the prefix of every shared-memory resource (the processes of one
+    /// flight must agree).
+    #[arg(long, default_value = "gtm")]
+    pub prefix: String,
+    /// Directory for the process's log and summary.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No progress or messages on stderr but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 /// The `main` of a process binary: parses the arguments `A` and runs them. Exit codes: 0
 /// success, 1 an error (printed after `name`), 2 bad arguments (`--help` and `--version`
@@ -50,28 +70,65 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Stri
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// A progress line on stderr: rewritten in place on a terminal, a line of its own otherwise
-/// (a log file, a CI job), so that a log holds no carriage returns.
-pub fn progress(line: &str) {
-    use std::io::Write;
-    let mut err = std::io::stderr().lock();
-    let _ = if err.is_terminal() { write!(err, "\r{line}") } else { writeln!(err, "{line}") };
-    let _ = err.flush();
+/// Progress of a long run on stderr: a progress bar (indicatif) on a terminal; elsewhere (a
+/// log file, a CI job) a plain line at each tenth of the way, so that a log holds no carriage
+/// returns or redrawn lines.
+pub struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    label: String,
+    total: f64,
+    unit: &'static str,
+    next_line: f64,
 }
 
-/// A message among progress lines ([`progress`]): on a line of its own either way.
-pub fn note(line: &str) {
-    if std::io::stderr().is_terminal() {
-        eprintln!("\r{line}");
-    } else {
-        eprintln!("{line}");
+/// Steps of the bar.
+const BAR_STEPS: u64 = 1000;
+
+impl Progress {
+    /// A run of `total` (in `unit`, e.g. "s" of simulated time) under `label`.
+    pub fn new(label: &str, total: f64, unit: &'static str) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = indicatif::ProgressBar::new(BAR_STEPS);
+            if let Ok(style) = indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {msg}") {
+                bar.set_style(style.progress_chars("#>-"));
+            }
+            bar.set_prefix(label.to_string());
+            bar
+        });
+        Self { bar, label: label.to_string(), total: total.max(f64::MIN_POSITIVE), unit, next_line: 0.0 }
     }
-}
 
-/// Ends a run of progress lines: the line rewritten in place is closed on a terminal.
-pub fn progress_done() {
-    if std::io::stderr().is_terminal() {
-        eprintln!();
+    /// `done` of the total.
+    pub fn set(&mut self, done: f64) {
+        let (total, unit) = (self.total, self.unit);
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(((done / total).clamp(0.0, 1.0) * BAR_STEPS as f64) as u64);
+                bar.set_message(format!("{done:.1} of {total:.1} {unit}"));
+            }
+            None if done >= self.next_line => {
+                eprintln!("{}: {done:5.1} {unit} of {total:.1} {unit}", self.label);
+                while self.next_line <= done {
+                    self.next_line += total / 10.0;
+                }
+            }
+            None => {}
+        }
+    }
+
+    /// A message on a line of its own, above the bar on a terminal.
+    pub fn note(&self, line: &str) {
+        match &self.bar {
+            Some(bar) => bar.suspend(|| eprintln!("{line}")),
+            None => eprintln!("{line}"),
+        }
+    }
+
+    /// Ends the run: the bar is cleared from the terminal.
+    pub fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
     }
 }
 
