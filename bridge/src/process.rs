@@ -11,7 +11,6 @@
 //! Exit codes: 0 stopped by a signal, 1 an error, 2 bad arguments.
 
 use std::collections::BTreeMap;
-use std::fmt;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
@@ -62,31 +61,17 @@ pub struct BridgeArgs {
 }
 
 /// Why the bridge stopped with an error.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
     /// Configuration.
+    #[error("{0}")]
     Setup(String),
     /// Shared memory.
-    Ipc(IpcError),
+    #[error("{0}")]
+    Ipc(#[from] IpcError),
     /// The socket.
+    #[error("{0}")]
     Socket(String),
-}
-
-impl fmt::Display for BridgeError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Setup(e) | Self::Socket(e) => write!(f, "{e}"),
-            Self::Ipc(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for BridgeError {}
-
-impl From<IpcError> for BridgeError {
-    fn from(e: IpcError) -> Self {
-        Self::Ipc(e)
-    }
 }
 
 /// Parses the arguments and runs the bridge.

@@ -16,7 +16,6 @@
 //! Exit codes: 0 finished (the flight ended, authority was handed over, or SIGINT/SIGTERM),
 //! 1 an error, 2 bad arguments.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -77,34 +76,20 @@ pub struct ControllerArgs {
 }
 
 /// Why the controller stopped with an error.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
     /// Configuration or design.
+    #[error("{0}")]
     Setup(String),
     /// Shared memory.
-    Ipc(IpcError),
+    #[error("{0}")]
+    Ipc(#[from] IpcError),
     /// No plant.
+    #[error("no plant state arrived within {0} s")]
     NoPlant(f64),
     /// Writing outputs.
+    #[error("{0}")]
     Output(String),
-}
-
-impl fmt::Display for ControllerError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Setup(e) | Self::Output(e) => write!(f, "{e}"),
-            Self::Ipc(e) => write!(f, "{e}"),
-            Self::NoPlant(t) => write!(f, "no plant state arrived within {t} s"),
-        }
-    }
-}
-
-impl std::error::Error for ControllerError {}
-
-impl From<IpcError> for ControllerError {
-    fn from(e: IpcError) -> Self {
-        Self::Ipc(e)
-    }
 }
 
 /// Parses the arguments and runs the controller.

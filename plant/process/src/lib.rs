@@ -19,7 +19,6 @@ pub mod gate;
 pub mod log_stream;
 pub mod stats;
 
-use std::fmt;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -63,46 +62,23 @@ impl Mode {
 }
 
 /// Why the plant process stopped with an error.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum PlantError {
     /// Scenario, model, trim or integrator.
-    Sim(SimError),
+    #[error("{0}")]
+    Sim(#[from] SimError),
     /// Shared memory.
-    Ipc(IpcError),
+    #[error("{0}")]
+    Ipc(#[from] IpcError),
     /// Writing the outputs.
+    #[error("{0}")]
     Output(String),
     /// A model the wire format cannot carry.
+    #[error("{0}")]
     Capacity(String),
     /// The state stopped being finite (the flight diverged) at this time, s.
+    #[error("the state is no longer finite at t = {0:.3} s: the flight diverged")]
     Diverged(f64),
-}
-
-impl fmt::Display for PlantError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Sim(e) => write!(f, "{e}"),
-            Self::Ipc(e) => write!(f, "{e}"),
-            Self::Output(e) => write!(f, "{e}"),
-            Self::Capacity(e) => write!(f, "{e}"),
-            Self::Diverged(t) => {
-                write!(f, "the state is no longer finite at t = {t:.3} s: the flight diverged")
-            }
-        }
-    }
-}
-
-impl std::error::Error for PlantError {}
-
-impl From<IpcError> for PlantError {
-    fn from(e: IpcError) -> Self {
-        Self::Ipc(e)
-    }
-}
-
-impl From<SimError> for PlantError {
-    fn from(e: SimError) -> Self {
-        Self::Sim(e)
-    }
 }
 
 /// What a finished plant run reports.
