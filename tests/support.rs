@@ -99,8 +99,20 @@ impl Drop for Proc {
     }
 }
 
-/// Reads a JSON file.
+/// Reads a JSON file. A process's summary (`plant_summary.json`, `controller_summary.json`,
+/// `bridge_summary.json`) must also read as its type in `schemas::summary`, as `gtm fly` and
+/// `gtm compare` read it; the tests then look at it by key.
 pub fn json(path: &Path) -> serde_json::Value {
+    use schemas::summary::{read, BridgeSummary, ControllerSummary, PlantSummary};
+    let typed = match path.file_name().and_then(|n| n.to_str()) {
+        Some("plant_summary.json") => read::<PlantSummary>(path).map(drop),
+        Some("controller_summary.json") => read::<ControllerSummary>(path).map(drop),
+        Some("bridge_summary.json") => read::<BridgeSummary>(path).map(drop),
+        _ => Ok(()),
+    };
+    if let Err(e) = typed {
+        panic!("the summary does not read as its type: {e}");
+    }
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }

@@ -4,6 +4,7 @@
 
 use crate::adaptive::RIGID_STATES;
 use crate::baseline::INPUTS;
+use schemas::summary::FlightMetrics;
 
 /// Wings whose root bending moment is scored: the data set's component names.
 pub const WING_COMPONENTS: [&str; 2] = ["right_wing", "left_wing"];
@@ -27,35 +28,12 @@ pub struct MetricsSample<'a> {
     pub parameter_norm: f64,
 }
 
-/// The accumulated figures.
+/// The accumulated figures ([`FlightMetrics`], as the summary carries them) and what
+/// accumulating them needs.
 #[derive(Clone, Debug, Default)]
 pub struct Metrics {
-    /// Simulated time covered, s.
-    pub duration_s: f64,
-    /// ∫ (θ_m − θ)² dt against the reference model, rad² s.
-    pub pitch_ise: f64,
-    /// ∫ (φ_m − φ)² dt, rad² s.
-    pub bank_ise: f64,
-    /// ∫ (q_m − q)² dt, rad² s⁻¹.
-    pub pitch_rate_ise: f64,
-    /// Peak |θ_m − θ|, rad.
-    pub pitch_peak_error: f64,
-    /// Peak |φ_m − φ|, rad.
-    pub bank_peak_error: f64,
-    /// ∫ u̇² dt per control (N²/s, rad²/s), from the commands' first differences.
-    pub control_rate_integral: [f64; INPUTS],
-    /// Peak |M| at the scored wing roots, N m.
-    pub wing_root_moment_peak_nm: f64,
-    /// RMS of the wing-root moment's change from its first value (the larger wing), N m.
-    pub wing_root_moment_rms_nm: f64,
-    /// RMS over time of ‖η − η(0)‖ over the elastic modes in the samples.
-    pub modal_amplitude_rms: f64,
-    /// RMS over time of ‖η̇‖, 1/s: the elastic vibration content.
-    pub modal_rate_rms: f64,
-    /// Largest ‖Θ‖ seen.
-    pub parameter_norm_peak: f64,
-    /// ‖Θ‖ at the end.
-    pub parameter_norm_final: f64,
+    /// The figures so far.
+    pub figures: FlightMetrics,
     last: Option<(f64, [f64; INPUTS])>,
     first_moment: [f64; 2],
     first_modal: [f64; 8],
@@ -65,25 +43,6 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// The figures as the summary carries them.
-    pub fn summary(&self) -> schemas::summary::FlightMetrics {
-        schemas::summary::FlightMetrics {
-            duration_s: self.duration_s,
-            pitch_ise: self.pitch_ise,
-            bank_ise: self.bank_ise,
-            pitch_rate_ise: self.pitch_rate_ise,
-            pitch_peak_error: self.pitch_peak_error,
-            bank_peak_error: self.bank_peak_error,
-            control_rate_integral: self.control_rate_integral,
-            wing_root_moment_peak_nm: self.wing_root_moment_peak_nm,
-            wing_root_moment_rms_nm: self.wing_root_moment_rms_nm,
-            modal_amplitude_rms: self.modal_amplitude_rms,
-            modal_rate_rms: self.modal_rate_rms,
-            parameter_norm_peak: self.parameter_norm_peak,
-            parameter_norm_final: self.parameter_norm_final,
-        }
-    }
-
     /// Adds one sample; the interval since the previous sample weighs it (the first weighs 0).
     pub fn record(&mut self, s: &MetricsSample) {
         let modes = s.modal_amplitude.len().min(self.first_modal.len());
@@ -95,20 +54,21 @@ impl Metrics {
             }
             Some((t, _)) => (s.time_s - t).max(0.0),
         };
+        let f = &mut self.figures;
         let [ephi, etheta] = [s.model_error[0], s.model_error[1]];
-        self.pitch_ise += etheta * etheta * dt;
-        self.bank_ise += ephi * ephi * dt;
-        self.pitch_rate_ise += s.model_error[6] * s.model_error[6] * dt;
-        self.pitch_peak_error = self.pitch_peak_error.max(etheta.abs());
-        self.bank_peak_error = self.bank_peak_error.max(ephi.abs());
+        f.pitch_ise += etheta * etheta * dt;
+        f.bank_ise += ephi * ephi * dt;
+        f.pitch_rate_ise += s.model_error[6] * s.model_error[6] * dt;
+        f.pitch_peak_error = f.pitch_peak_error.max(etheta.abs());
+        f.bank_peak_error = f.bank_peak_error.max(ephi.abs());
         if let Some((_, previous)) = self.last.filter(|_| dt > 0.0) {
-            for (i, total) in self.control_rate_integral.iter_mut().enumerate() {
+            for (i, total) in f.control_rate_integral.iter_mut().enumerate() {
                 let du = s.command[i] - previous[i];
                 *total += du * du / dt;
             }
         }
         for (i, m) in s.wing_root_moment_nm.iter().enumerate() {
-            self.wing_root_moment_peak_nm = self.wing_root_moment_peak_nm.max(m.abs());
+            f.wing_root_moment_peak_nm = f.wing_root_moment_peak_nm.max(m.abs());
             let change = m - self.first_moment[i];
             self.moment_square[i] += change * change * dt;
         }
@@ -116,13 +76,13 @@ impl Metrics {
         let rates: f64 = s.modal_rate.iter().take(modes).map(|r| r * r).sum();
         self.modal_square += modal * dt;
         self.rate_square += rates * dt;
-        self.duration_s += dt;
-        let t = self.duration_s.max(f64::MIN_POSITIVE);
-        self.wing_root_moment_rms_nm = (self.moment_square[0].max(self.moment_square[1]) / t).sqrt();
-        self.modal_amplitude_rms = (self.modal_square / t).sqrt();
-        self.modal_rate_rms = (self.rate_square / t).sqrt();
-        self.parameter_norm_peak = self.parameter_norm_peak.max(s.parameter_norm);
-        self.parameter_norm_final = s.parameter_norm;
+        f.duration_s += dt;
+        let t = f.duration_s.max(f64::MIN_POSITIVE);
+        f.wing_root_moment_rms_nm = (self.moment_square[0].max(self.moment_square[1]) / t).sqrt();
+        f.modal_amplitude_rms = (self.modal_square / t).sqrt();
+        f.modal_rate_rms = (self.rate_square / t).sqrt();
+        f.parameter_norm_peak = f.parameter_norm_peak.max(s.parameter_norm);
+        f.parameter_norm_final = s.parameter_norm;
         self.last = Some((s.time_s, *s.command));
     }
 }

@@ -771,7 +771,7 @@ pub fn summary(r: &ControllerReport) -> ControllerSummary {
             peak_error: r.peak_error,
         },
         law: r.law.map(|l| l.name().to_string()),
-        metrics: r.metrics.summary(),
+        metrics: r.metrics.figures.clone(),
         state_age_us: AgeUs { p50, p99, p999, samples: r.state_age.len() },
         waiting: summary::Waiting {
             state_lead_s: r.waiting[0],

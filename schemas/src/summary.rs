@@ -1,9 +1,10 @@
 //! The run summaries the processes write at exit (`plant_summary.json`,
 //! `controller_summary.json`, `bridge_summary.json`; docs/formats.md §3), as types: each
-//! process fills and writes its own, and `gtm fly`, `gtm compare` and the tests read them back
-//! with the same types. Reading refuses an unknown field and a missing one (but for the
-//! `Option` fields, whose absence reads as `None`), so a renamed field is an error that names
-//! it, never a NaN. Numbers that are not finite are written as `null` and read back as NaN.
+//! process fills and writes its own, and `gtm fly`, `gtm compare` and the tests
+//! (`tests/support.rs`, `json`) read them back with the same types. Reading refuses an unknown
+//! field and a missing one (but for the `Option` fields, whose absence reads as `None`), so a
+//! renamed field is an error that names it, never a NaN. Numbers that are not finite are
+//! written as `null` and read back as NaN.
 
 use std::collections::BTreeMap;
 use std::path::Path;

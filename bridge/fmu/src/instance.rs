@@ -13,7 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::description::{self as fmi, vr};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use plant::dynamics::{outputs, Controls, Scratch};
 use plant::integrate::{Handoff, MultiRate, MultiRateOptions};
 use plant::sim::{self, scenario::Scenario, Prepared};
@@ -99,7 +99,6 @@ impl Default for Parameters {
 struct Flight {
     prepared: Box<Prepared>,
     integrator: MultiRate,
-    projection: DMatrix<f64>,
     scratch: Scratch,
     macro_step: f64,
     steps: u64,
@@ -289,7 +288,6 @@ impl Instance {
         let x0 = sim::initial_state(&prepared);
         let integrator = MultiRate::new(model, &x0, &prepared.trim.controls, &env, options)
             .map_err(|e| error(format!("integrator: {e}")))?;
-        let projection = model.modal_projection.clone();
         let names = fmi::output_names();
         let slots = sim::log_columns(model)[1..].iter().map(|c| names.iter().position(|n| n == c)).collect();
         Ok(Flight {
@@ -300,7 +298,6 @@ impl Instance {
             outputs: vec![0.0; self.output_count],
             fresh: false,
             parameters: self.parameters.clone(),
-            projection,
             integrator,
             prepared,
         })
@@ -485,7 +482,8 @@ impl Instance {
 }
 
 impl Flight {
-    /// The outputs at the current state with the current inputs (`sim::log_row`).
+    /// The outputs at the current state with the current inputs (one evaluation of
+    /// `dynamics::outputs`, laid out by `sim::log_row_of`).
     fn refresh(&mut self, start_time: f64, inputs: &[f64; 4]) -> Result<(), FmuError> {
         if self.fresh {
             return Ok(());
@@ -496,15 +494,14 @@ impl Flight {
         let t = start_time + self.steps as f64 * self.macro_step;
         let x: &DVector<f64> = self.integrator.state();
         let fail = |e: plant::dynamics::DynamicsError| error(format!("outputs at {t} s: {e}"));
-        let row = sim::log_row(&p.model, x, &u, &env, t, &self.projection, &mut self.scratch)
-            .map_err(|e| error(format!("outputs at {t} s: {e}")))?;
+        let o = outputs(&p.model, x, &u, &env, t, &mut self.scratch).map_err(fail)?;
+        let row = sim::log_row_of(&p.model, x, &u, t, &o);
         self.outputs.fill(0.0);
         for (value, slot) in row[1..].iter().zip(&self.slots) {
             if let Some(k) = slot {
                 self.outputs[*k] = *value;
             }
         }
-        let o = outputs(&p.model, x, &u, &env, t, &mut self.scratch).map_err(fail)?;
         let extra = [
             o.cg_position_ned_m.x,
             o.cg_position_ned_m.y,
@@ -515,8 +512,9 @@ impl Flight {
             o.kinetic_energy_j,
             o.strain_energy_j,
         ];
-        let first = fmi::log_outputs();
-        self.outputs[first..first + extra.len()].copy_from_slice(&extra);
+        // The extra outputs come last ([`fmi::outputs`]).
+        let first = self.outputs.len() - extra.len();
+        self.outputs[first..].copy_from_slice(&extra);
         self.fresh = true;
         Ok(())
     }

@@ -16,7 +16,7 @@ use controller::margins::MarginStudy;
 use plant::sim::scenario::load_flight;
 use schemas::summary::{ControllerSummary, FlightMetrics, PlantSummary};
 
-use super::fly::{read_log, read_summary, run_fly, FlyArgs};
+use super::fly::{read_if_written, read_log, run_fly, FlyArgs};
 use super::supervise::{Policy, RestartPolicy};
 use super::CliError;
 use crate::plot::{curve_panels, Curve, CurvePanel};
@@ -138,15 +138,6 @@ fn collect(scenario: &str, law: Law, out: &Path, failure: Option<String>) -> Res
         failsafe_episodes: plant.as_ref().map(|p| p.failsafe_episodes),
         metrics: controller.map(|c| c.metrics),
     })
-}
-
-/// The summary at `path` as its type, `None` when the process did not write one.
-fn read_if_written<T: for<'de> serde::Deserialize<'de>>(path: &Path) -> Result<Option<T>, CliError> {
-    if path.is_file() {
-        read_summary(path).map(Some)
-    } else {
-        Ok(None)
-    }
 }
 
 /// The time-delay margins of the laws on the built-in flight's design

@@ -287,8 +287,8 @@ fn controller_lines(t: &mut String, c: &ControllerSummary, generation: u32, out:
 fn latest_controller(out: &Path, generations: u32) -> Result<Option<(u32, ControllerSummary)>, CliError> {
     for g in (1..=generations.max(1)).rev() {
         let path = supervise::controller_out(out, g).join("controller_summary.json");
-        if path.is_file() {
-            return Ok(Some((g, read_summary(&path)?)));
+        if let Some(c) = read_if_written(&path)? {
+            return Ok(Some((g, c)));
         }
     }
     Ok(None)
@@ -313,6 +313,17 @@ fn cpu_share(cpu: &CpuShare) -> String {
 /// the file and the field.
 pub(crate) fn read_summary<T: for<'de> serde::Deserialize<'de>>(path: &Path) -> Result<T, CliError> {
     schemas::summary::read(path).map_err(|e| CliError::output("summary", e))
+}
+
+/// The summary at `path` as its type, `None` when the process did not write one.
+pub(crate) fn read_if_written<T: for<'de> serde::Deserialize<'de>>(
+    path: &Path,
+) -> Result<Option<T>, CliError> {
+    if path.is_file() {
+        read_summary(path).map(Some)
+    } else {
+        Ok(None)
+    }
 }
 
 pub(crate) fn read_log(path: &Path) -> Result<Log, CliError> {

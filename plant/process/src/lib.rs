@@ -22,7 +22,7 @@ pub mod stats;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 use schemas::config::{FailsafeHold, PlantRuntime};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
@@ -165,7 +165,6 @@ struct Plant<'a> {
     status_tx: services::Sender<PlantStatus>,
     gate: CommandGate,
     stats: Stats,
-    projection: DMatrix<f64>,
     sample: Box<PlantState>,
     status: Box<PlantStatus>,
     /// Sequence, send time and deadline (0: none) of the state in force.
@@ -202,7 +201,6 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
     }
     let node = services::node(run.prefix, "gtm-plant")?;
     let env = p.environment();
-    let projection = p.model.modal_projection.clone();
     let runtime = p.scenario.plant;
     let ranges = runtime.command_limits().ranges();
     let mut plant = Plant {
@@ -215,7 +213,6 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         status_tx: services::plant_status_sender(&node)?,
         gate: CommandGate::new(ranges),
         stats: Stats { failsafe_log: Vec::with_capacity(stats::FAILSAFE_LOG), ..Stats::default() },
-        projection,
         sample: Box::default(),
         status: Box::default(),
         published: (0, 0, 0),
@@ -640,10 +637,11 @@ impl Plant<'_> {
         s.n_elastic = n_e as u32;
         s.elastic[..n_e].copy_from_slice(q);
         s.elastic_rate[..n_e].copy_from_slice(q_dot);
-        let n_modes = self.projection.nrows().min(MAX_MODES);
+        let projection = &model.modal_projection;
+        let n_modes = projection.nrows().min(MAX_MODES);
         s.n_modes = n_modes as u32;
         for i in 0..n_modes {
-            let row = self.projection.row(i);
+            let row = projection.row(i);
             s.modal_amplitude[i] = row.iter().zip(q.iter()).map(|(a, b)| a * b).sum();
             s.modal_rate[i] = row.iter().zip(q_dot.iter()).map(|(a, b)| a * b).sum();
         }

@@ -10,11 +10,11 @@ use std::fmt;
 use std::path::Path;
 use std::time::Instant;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 use crate::atmosphere::isa;
 use crate::data::{AircraftData, AircraftFault};
-use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Scratch, StateLayout};
+use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Outputs, Scratch, StateLayout};
 use crate::integrate::{DormandPrince, MultiRate, MultiRateError, MultiRateOptions, Rk4, Tolerances};
 use crate::model::{Model, ModelError, ModelOptions};
 use crate::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
@@ -325,7 +325,6 @@ pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary)
     let steps = (s.duration_s / macro_step).round() as u64;
     let log_every = ((s.integrator.coupling_rate_hz / s.output.log_rate_hz).round() as u64).max(1);
     let omega_max = model.modes.omega_squared.last().copied().unwrap_or(0.0).max(0.0).sqrt();
-    let modal_projection = &model.modal_projection;
     let (mut driver, integrator, inner_step) = driver_for(p, &x0, &env, macro_step)?;
     let mut log = Log { columns: log_columns(model), rows: Vec::new() };
     let mut scratch = Scratch::new(model);
@@ -336,7 +335,7 @@ pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary)
         let t = k as f64 * macro_step;
         let u = delay.pass(controls_at(&p.trim.controls, &p.inputs, t));
         if k % log_every == 0 {
-            log.rows.push(log_row(model, driver.state(), &u, &env, t, modal_projection, &mut scratch)?);
+            log.rows.push(log_row(model, driver.state(), &u, &env, t, &mut scratch)?);
         }
         if k == steps {
             break;
@@ -427,13 +426,17 @@ pub fn log_row(
     u: &Controls,
     env: &Environment,
     t: f64,
-    modal_projection: &DMatrix<f64>,
     scratch: &mut Scratch,
 ) -> Result<Vec<f64>, SimError> {
     let o = outputs(model, x, u, env, t, scratch).map_err(SimError::Dynamics)?;
+    Ok(log_row_of(model, x, u, t, &o))
+}
+
+/// The log row of [`log_row`] from the outputs `o` already evaluated at `x`, `u`, `t`.
+pub fn log_row_of(model: &Model, x: &DVector<f64>, u: &Controls, t: f64, o: &Outputs) -> Vec<f64> {
     let tip: Vec<f64> = o.tip_deflection_m.iter().map(|(_, v)| *v).collect();
     let root: Vec<f64> = o.root_bending_moment_nm.iter().map(|(_, v)| *v).collect();
-    let modal = modal_projection * x.rows(StateLayout::ELASTIC, model.n_e());
+    let modal = &model.modal_projection * x.rows(StateLayout::ELASTIC, model.n_e());
     let mut row = Vec::with_capacity(24 + tip.len() + root.len() + modal.len());
     signals::SignalValues {
         time_s: t,
@@ -453,5 +456,5 @@ pub fn log_row(
         modal_amplitude: modal.as_slice(),
     }
     .push_row(&mut row);
-    Ok(row)
+    row
 }
