@@ -80,6 +80,7 @@
 //! two minutes. A turn keeps its altitude through the feed-forward, not through the slow
 //! altitude loop.
 
+use std::convert::Infallible;
 use std::f64::consts::PI;
 use std::fmt;
 
@@ -87,6 +88,7 @@ use nalgebra::{Complex, DMatrix, DVector, SMatrix, SVector};
 use plant::data::AircraftData;
 use plant::dynamics::{ControlLimits, Controls, DynamicsError, Environment, StateLayout};
 use plant::frames::STANDARD_GRAVITY;
+use plant::linalg::central_difference;
 use plant::linear::{eigenvalues, linearize, EigenError};
 use plant::modal::ModalError;
 use plant::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
@@ -288,10 +290,10 @@ impl BaselineWeights {
                 self.yaw_rate_rad_s,
                 self.modal_rate,
                 self.modal_rate,
-                u[0],
-                u[1],
-                u[2],
-                u[3],
+                self.thrust_n,
+                self.aileron_rad,
+                self.elevator_rad,
+                self.rudder_rad,
                 self.airspeed_integral_m,
                 self.altitude_integral_m_s,
             ],
@@ -522,10 +524,13 @@ impl Measurement {
 
     /// The design state x_d = [Z, φ, θ, η₁, η₂, u, v, w, p, q, r, η̇₁, η̇₂].
     pub fn design_state(&self) -> SVector<f64, DESIGN_STATES> {
-        let (p, e, v, w) =
-            (self.position_ned_m, self.euler_rad, self.body_velocity_m_s, self.body_rates_rad_s);
-        let (a, ad) = (self.modal_amplitudes, self.modal_rates);
-        SVector::from([p[2], e[0], e[1], a[0], a[1], v[0], v[1], v[2], w[0], w[1], w[2], ad[0], ad[1]])
+        let [_, _, z] = self.position_ned_m;
+        let [phi, theta, _] = self.euler_rad;
+        let [u, v, w] = self.body_velocity_m_s;
+        let [p, q, r] = self.body_rates_rad_s;
+        let [eta1, eta2] = self.modal_amplitudes;
+        let [eta1_dot, eta2_dot] = self.modal_rates;
+        SVector::from([z, phi, theta, eta1, eta2, u, v, w, p, q, r, eta1_dot, eta2_dot])
     }
 
     /// The measurement that has design state `x` (the inverse of [`Self::design_state`]; X, Y
@@ -676,19 +681,45 @@ struct Condition {
 /// (Δg, 0, 0)). Solved by a chord method with the Jacobian at trim.
 #[derive(Clone, Debug)]
 struct SteadyTurn {
-    a_dyn: SMatrix<f64, 8, DESIGN_STATES>,
-    b_dyn: SMatrix<f64, 8, INPUTS>,
-    j_inv: SMatrix<f64, 10, 10>,
+    a_dyn: SMatrix<f64, DYNAMIC, DESIGN_STATES>,
+    b_dyn: SMatrix<f64, DYNAMIC, INPUTS>,
+    j_inv: SMatrix<f64, { turn::UNKNOWNS }, { turn::UNKNOWNS }>,
     x0: SVector<f64, DESIGN_STATES>,
 }
+
+/// Positions in the steady turn's unknowns y and in its residual (after the [`DYNAMIC`]
+/// rows of the dynamics).
+mod turn {
+    /// δu.
+    pub const U: usize = 0;
+    /// δv.
+    pub const V: usize = 1;
+    /// δw.
+    pub const W: usize = 2;
+    /// δF_e (δa, δe, δr follow).
+    pub const CONTROLS: usize = 5;
+    /// δθ.
+    pub const THETA: usize = 9;
+    /// Unknowns (and residual rows).
+    pub const UNKNOWNS: usize = 10;
+    /// Residual row of |v| = V_ref.
+    pub const SPEED_ROW: usize = 8;
+    /// Residual row of ḣ = V sin γ.
+    pub const CLIMB_ROW: usize = 9;
+}
+
+/// Rows of the dynamics in the steady turn's residual.
+const DYNAMIC: usize = 8;
 
 /// Chord iterations of the steady-turn solve at most (the contraction factor is about
 /// 1 − cos φ, ≤ 0.5 for |φ| ≤ 60°).
 const TURN_ITERATIONS: usize = 60;
 
-/// Dynamic rows of x_d (its derivatives u̇, v̇, ẇ, ṗ, q̇, ṙ, η̈₁, η̈₂).
-const DYNAMIC_ROWS: [usize; 8] = [5, 6, 7, 8, 9, 10, 11, 12];
-/// State columns of the unknowns δu, δv, δw, δη₁, δη₂.
+/// Dynamic rows of x_d (its derivatives u̇, v̇, ẇ, ṗ, q̇, ṙ, η̈₁, η̈₂); the first three are
+/// the translational ones, where gravity's nonlinear part acts.
+const DYNAMIC_ROWS: [usize; DYNAMIC] =
+    [index::U, index::V, index::W, index::P, index::Q, index::R, index::ETA_DOT, index::ETA_DOT + 1];
+/// State columns of the first unknowns δu, δv, δw, δη₁, δη₂ (in their order in y).
 const TURN_STATE_COLUMNS: [usize; 5] = [index::U, index::V, index::W, index::ETA, index::ETA + 1];
 
 impl SteadyTurn {
@@ -697,25 +728,25 @@ impl SteadyTurn {
         b: &SMatrix<f64, DESIGN_STATES, INPUTS>,
         x0: SVector<f64, DESIGN_STATES>,
     ) -> Result<Self, DesignError> {
-        let a_dyn = SMatrix::<f64, 8, DESIGN_STATES>::from_fn(|i, j| a[(DYNAMIC_ROWS[i], j)]);
-        let b_dyn = SMatrix::<f64, 8, INPUTS>::from_fn(|i, j| b[(DYNAMIC_ROWS[i], j)]);
-        let mut jac = SMatrix::<f64, 10, 10>::zeros();
-        for i in 0..8 {
+        let a_dyn = SMatrix::<f64, DYNAMIC, DESIGN_STATES>::from_fn(|i, j| a[(DYNAMIC_ROWS[i], j)]);
+        let b_dyn = SMatrix::<f64, DYNAMIC, INPUTS>::from_fn(|i, j| b[(DYNAMIC_ROWS[i], j)]);
+        let mut jac = SMatrix::<f64, { turn::UNKNOWNS }, { turn::UNKNOWNS }>::zeros();
+        for i in 0..DYNAMIC {
             for (k, &c) in TURN_STATE_COLUMNS.iter().enumerate() {
                 jac[(i, k)] = a_dyn[(i, c)];
             }
             for k in 0..INPUTS {
-                jac[(i, 5 + k)] = b_dyn[(i, k)];
+                jac[(i, turn::CONTROLS + k)] = b_dyn[(i, k)];
             }
-            jac[(i, 9)] = a_dyn[(i, index::THETA)];
+            jac[(i, turn::THETA)] = a_dyn[(i, index::THETA)];
         }
         let (u0, w0, theta0) = (x0[index::U], x0[index::W], x0[index::THETA]);
         let v0 = (u0 * u0 + w0 * w0).sqrt();
-        jac[(8, 0)] = u0 / v0;
-        jac[(8, 2)] = w0 / v0;
-        jac[(9, 0)] = theta0.sin() / v0;
-        jac[(9, 2)] = -theta0.cos() / v0;
-        jac[(9, 9)] = (u0 * theta0.cos() + w0 * theta0.sin()) / v0;
+        jac[(turn::SPEED_ROW, turn::U)] = u0 / v0;
+        jac[(turn::SPEED_ROW, turn::W)] = w0 / v0;
+        jac[(turn::CLIMB_ROW, turn::U)] = theta0.sin() / v0;
+        jac[(turn::CLIMB_ROW, turn::W)] = -theta0.cos() / v0;
+        jac[(turn::CLIMB_ROW, turn::THETA)] = (u0 * theta0.cos() + w0 * theta0.sin()) / v0;
         let j_inv = jac.try_inverse().ok_or(DesignError::Singular("the steady-turn Jacobian"))?;
         Ok(Self { a_dyn, b_dyn, j_inv, x0 })
     }
@@ -723,53 +754,59 @@ impl SteadyTurn {
     /// δx_d and δu of the unknowns `y` for bank `phi`, airspeed `v_ref`, altitude `h_ref`.
     fn deltas(
         &self,
-        y: &SVector<f64, 10>,
+        y: &SVector<f64, { turn::UNKNOWNS }>,
         phi: f64,
         v_ref: f64,
         h_ref: f64,
-    ) -> (SVector<f64, 13>, SVector<f64, 4>) {
-        let theta = self.x0[index::THETA] + y[9];
+    ) -> (SVector<f64, DESIGN_STATES>, SVector<f64, INPUTS>) {
+        let theta = self.x0[index::THETA] + y[turn::THETA];
         let omega = STANDARD_GRAVITY * phi.tan() / v_ref;
         let mut dx = SVector::<f64, DESIGN_STATES>::zeros();
         dx[index::Z] = -h_ref - self.x0[index::Z];
         dx[index::PHI] = phi;
-        dx[index::THETA] = y[9];
+        dx[index::THETA] = y[turn::THETA];
         for (k, &c) in TURN_STATE_COLUMNS.iter().enumerate() {
             dx[c] = y[k];
         }
         dx[index::P] = -omega * theta.sin();
         dx[index::Q] = omega * phi.sin() * theta.cos();
         dx[index::R] = omega * phi.cos() * theta.cos();
-        (dx, SVector::<f64, 4>::from_fn(|k, _| y[5 + k]))
+        (dx, SVector::<f64, INPUTS>::from_fn(|k, _| y[turn::CONTROLS + k]))
     }
 
-    fn residual(&self, y: &SVector<f64, 10>, c: &Condition) -> SVector<f64, 10> {
+    fn residual(
+        &self,
+        y: &SVector<f64, { turn::UNKNOWNS }>,
+        c: &Condition,
+    ) -> SVector<f64, { turn::UNKNOWNS }> {
         let Condition { phi, gamma, v_ref, h_ref } = *c;
         let (dx, du) = self.deltas(y, phi, v_ref, h_ref);
         let dynamics = self.a_dyn * dx + self.b_dyn * du;
         let theta0 = self.x0[index::THETA];
-        let theta = theta0 + y[9];
+        let d_theta = y[turn::THETA];
+        let theta = theta0 + d_theta;
         let g = STANDARD_GRAVITY;
         let (sf, cf) = phi.sin_cos();
         let (st, ct) = theta.sin_cos();
         let (st0, ct0) = theta0.sin_cos();
         // Δg = g_b(φ, θ) − g_b(0, θ₀) − ∂g_b/∂θ δθ − ∂g_b/∂φ φ.
-        let dg = [g * (-st + st0 + ct0 * y[9]), g * (sf * ct - ct0 * phi), g * (cf * ct - ct0 + st0 * y[9])];
-        let u = self.x0[index::U] + y[0];
-        let v = self.x0[index::V] + y[1];
-        let w = self.x0[index::W] + y[2];
-        let mut r = SVector::<f64, 10>::zeros();
-        for i in 0..8 {
-            r[i] = dynamics[i] + if i < 3 { dg[i] } else { 0.0 };
+        let dg =
+            [g * (-st + st0 + ct0 * d_theta), g * (sf * ct - ct0 * phi), g * (cf * ct - ct0 + st0 * d_theta)];
+        let u = self.x0[index::U] + y[turn::U];
+        let v = self.x0[index::V] + y[turn::V];
+        let w = self.x0[index::W] + y[turn::W];
+        let mut r = SVector::<f64, { turn::UNKNOWNS }>::zeros();
+        for i in 0..DYNAMIC {
+            r[i] = dynamics[i] + dg.get(i).copied().unwrap_or(0.0);
         }
-        r[8] = (u * u + v * v + w * w).sqrt() - v_ref;
-        r[9] = (u * st - v * sf * ct - w * cf * ct) / v_ref - gamma.sin();
+        r[turn::SPEED_ROW] = (u * u + v * v + w * w).sqrt() - v_ref;
+        r[turn::CLIMB_ROW] = (u * st - v * sf * ct - w * cf * ct) / v_ref - gamma.sin();
         r
     }
 
     /// (δx_d, δu) of the steady turn.
-    fn solve(&self, c: &Condition) -> (SVector<f64, 13>, SVector<f64, 4>) {
-        let mut y = SVector::<f64, 10>::zeros();
+    fn solve(&self, c: &Condition) -> (SVector<f64, DESIGN_STATES>, SVector<f64, INPUTS>) {
+        let mut y = SVector::<f64, { turn::UNKNOWNS }>::zeros();
         for _ in 0..TURN_ITERATIONS {
             let step = self.j_inv * self.residual(&y, c);
             y -= step;
@@ -1023,16 +1060,16 @@ impl BaselineDesign {
         let base = self.trim_setpoint();
         let steps = [1e-5, 1e-5, 1e-5, 1e-3, 1e-2];
         let mut gamma_r = SMatrix::<f64, AUGMENTED, REFERENCE_INPUTS>::zeros();
-        for (j, h) in steps.iter().enumerate() {
-            let input = |sign: f64| {
+        for (j, step) in steps.into_iter().enumerate() {
+            let input = |h: f64| {
                 let mut sp = base;
                 let mut bank = [0.0; 2];
                 match j {
-                    0 => sp.theta_rad += sign * h,
-                    1 => bank[0] += sign * h,
-                    2 => bank[1] += sign * h,
-                    3 => sp.airspeed_m_s += sign * h,
-                    _ => sp.altitude_m += sign * h,
+                    0 => sp.theta_rad += h,
+                    1 => bank[0] += h,
+                    2 => bank[1] += h,
+                    3 => sp.airspeed_m_s += h,
+                    _ => sp.altitude_m += h,
                 }
                 sp.phi_rad = bank[0];
                 let r = self.reference(&sp, bank);
@@ -1043,7 +1080,8 @@ impl BaselineDesign {
                 input[index::XI_ALTITUDE] -= cl.dt_s * (sp.altitude_m - base.altitude_m);
                 input
             };
-            gamma_r.set_column(j, &((input(1.0) - input(-1.0)) / (2.0 * h)));
+            let Ok(column) = central_difference(step, 1.0, |h| Ok::<_, Infallible>(input(h)));
+            gamma_r.set_column(j, &column);
         }
         gamma_r
     }

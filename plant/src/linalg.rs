@@ -1,4 +1,5 @@
-//! Small dense kernels the hot paths need without allocating.
+//! Small dense kernels the hot paths need without allocating, and the one central-difference
+//! rule of the finite-difference Jacobians.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, ColMut, ColRef, MatRef, Par};
@@ -71,6 +72,21 @@ pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     }
 }
 
+/// The central difference (f(+h) − f(−h)) / (2 h · per): `f` is evaluated at the signed step
+/// it is given (it applies the step itself, along a coordinate or a direction), and `per`
+/// expresses the derivative per unit of something other than the step (1 for none; a dynamic
+/// pressure for a derivative per unit q̄). The one rule of every finite-difference Jacobian
+/// of the project (linearization, trim, the multi-rate integrator's aerodynamic matrices, the
+/// baseline's reference input).
+pub fn central_difference<T, E>(h: f64, per: f64, mut f: impl FnMut(f64) -> Result<T, E>) -> Result<T, E>
+where
+    T: std::ops::Sub<Output = T> + std::ops::Div<f64, Output = T>,
+{
+    let plus = f(h)?;
+    let minus = f(-h)?;
+    Ok((plus - minus) / (2.0 * h * per))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -87,5 +103,30 @@ mod tests {
         assert!((rhs - x).amax() < 1e-12);
         let mut indefinite = -a;
         assert!(!cholesky_in_place(&mut indefinite));
+    }
+
+    #[test]
+    fn central_difference_is_second_order_and_per_unit() {
+        let x = 0.7_f64;
+        let derivative =
+            |h: f64| central_difference(h, 1.0, |s| Ok::<_, ()>(DVector::from_element(1, (x + s).sin())));
+        // The error is h²/6 · |f‴| ≈ h² cos(x) / 6: a tenth of the step, a hundredth of the error.
+        let coarse = (derivative(1e-2).unwrap()[0] - x.cos()).abs();
+        let fine = (derivative(1e-3).unwrap()[0] - x.cos()).abs();
+        assert!((coarse / fine - 100.0).abs() < 1.0, "{coarse} {fine}");
+        assert!((coarse - 1e-4 * x.cos() / 6.0).abs() < 1e-3 * coarse);
+        // Per unit of 4: a quarter of the derivative.
+        let quarter =
+            central_difference(1e-3, 4.0, |s| Ok::<_, ()>(DVector::from_element(1, 3.0 * (x + s)))).unwrap();
+        assert!((quarter[0] - 0.75).abs() < 1e-12);
+        // An error of f stops it.
+        assert_eq!(
+            central_difference(1e-3, 1.0, |s| if s < 0.0 {
+                Err("minus")
+            } else {
+                Ok(DVector::<f64>::zeros(1))
+            }),
+            Err("minus")
+        );
     }
 }

@@ -13,6 +13,7 @@ use std::fmt;
 use nalgebra::{Complex, DMatrix, DVector, Schur};
 
 use crate::dynamics::{force_balance, rhs, Controls, DynamicsError, Environment, Scratch, StateLayout};
+use crate::linalg::central_difference;
 use crate::model::Model;
 
 /// A linear model ẋ = A δx + B δu about (x₀, u₀).
@@ -47,28 +48,27 @@ pub fn linearize(
 ) -> Result<LinearModel, DynamicsError> {
     let n = x0.len();
     let mut scratch = Scratch::new(model);
-    let (mut plus, mut minus) = (DVector::zeros(n), DVector::zeros(n));
     let mut a = DMatrix::zeros(n, n);
     let mut x = x0.clone();
     for k in 0..n {
-        let h = step_for(x0[k], relative_step);
-        x[k] = x0[k] + h;
-        rhs(model, &x, u0, env, 0.0, &mut scratch, &mut plus)?;
-        x[k] = x0[k] - h;
-        rhs(model, &x, u0, env, 0.0, &mut scratch, &mut minus)?;
+        let column = central_difference(step_for(x0[k], relative_step), 1.0, |h| {
+            x[k] = x0[k] + h;
+            let mut f = DVector::zeros(n);
+            rhs(model, &x, u0, env, 0.0, &mut scratch, &mut f).map(|()| f)
+        })?;
         x[k] = x0[k];
-        a.set_column(k, &((&plus - &minus) / (2.0 * h)));
+        a.set_column(k, &column);
     }
     let mut b = DMatrix::zeros(n, 4);
     let base = u0.to_array();
     for k in 0..4 {
-        let h = step_for(base[k], relative_step);
-        let (mut up, mut um) = (base, base);
-        up[k] += h;
-        um[k] -= h;
-        rhs(model, x0, &Controls::from_array(up), env, 0.0, &mut scratch, &mut plus)?;
-        rhs(model, x0, &Controls::from_array(um), env, 0.0, &mut scratch, &mut minus)?;
-        b.set_column(k, &((&plus - &minus) / (2.0 * h)));
+        let column = central_difference(step_for(base[k], relative_step), 1.0, |h| {
+            let mut u = base;
+            u[k] += h;
+            let mut f = DVector::zeros(n);
+            rhs(model, x0, &Controls::from_array(u), env, 0.0, &mut scratch, &mut f).map(|()| f)
+        })?;
+        b.set_column(k, &column);
     }
     Ok(LinearModel {
         a,
@@ -262,17 +262,15 @@ pub fn divergence_dynamic_pressure(
     let mut scratch = Scratch::new(model);
     let mut aero = DMatrix::zeros(n_e, n_e);
     let mut x = x0.clone();
-    let h = 1e-6;
     for k in 0..n_e {
         let i = StateLayout::ELASTIC + k;
-        x[i] = x0[i] + h;
-        force_balance(model, &x, &Controls::default(), env, 0.0, &mut scratch)?;
-        let plus = scratch.balance().rows(6, n_e).into_owned();
-        x[i] = x0[i] - h;
-        force_balance(model, &x, &Controls::default(), env, 0.0, &mut scratch)?;
-        let minus = scratch.balance().rows(6, n_e).into_owned();
+        let column = central_difference(1e-6, 1.0, |h| {
+            x[i] = x0[i] + h;
+            force_balance(model, &x, &Controls::default(), env, 0.0, &mut scratch)?;
+            Ok::<_, DynamicsError>(scratch.balance().rows(6, n_e).into_owned())
+        })?;
         x[i] = x0[i];
-        aero.set_column(k, &((plus - minus) / (2.0 * h)));
+        aero.set_column(k, &column);
     }
     // The balance holds −K q_e + Q_e: add K back to keep the aerodynamic part only.
     aero += &model.structure.stiffness;

@@ -14,6 +14,7 @@ use crate::dynamics::{
     force_balance, Atmosphere, ControlLimits, Controls, DynamicsError, Environment, Scratch, StateLayout,
 };
 use crate::frames::STANDARD_GRAVITY;
+use crate::linalg::central_difference;
 use crate::model::{Model, Support};
 
 /// What to trim for.
@@ -236,14 +237,12 @@ fn residual_jacobian(
     let n = z.len();
     let mut jacobian = DMatrix::zeros(n, n);
     for k in 0..n {
-        let h = if k == 1 { 1e-6 * weight } else { 1e-7 };
-        let mut zp = z.clone();
-        let mut zm = z.clone();
-        zp[k] += h;
-        zm[k] -= h;
-        let column = (flight.residual(&zp, env, scratch, weight)?
-            - flight.residual(&zm, env, scratch, weight)?)
-            / (2.0 * h);
+        let step = if k == 1 { 1e-6 * weight } else { 1e-7 };
+        let column = central_difference(step, 1.0, |h| {
+            let mut shifted = z.clone();
+            shifted[k] += h;
+            flight.residual(&shifted, env, scratch, weight)
+        })?;
         jacobian.set_column(k, &column);
     }
     Ok(jacobian)

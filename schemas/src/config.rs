@@ -545,14 +545,20 @@ pub struct ProcessSections {
     pub bridge: BridgeConfig,
 }
 
+/// A TOML parse error on one line (the parser's message spans several, with a caret under
+/// the offending token), for errors that name their source first.
+pub fn toml_error_line(e: &toml::de::Error) -> String {
+    e.to_string().trim().replace('\n', " ")
+}
+
 impl ProcessSections {
     /// Reads the sections from a scenario file and checks them; the error names the file
     /// and the field.
     pub fn from_file(path: &std::path::Path) -> Result<Self, String> {
         let source = path.display();
         let text = std::fs::read_to_string(path).map_err(|e| format!("{source}: {e}"))?;
-        let sections: Self = toml::from_str(&text)
-            .map_err(|e| format!("{source}: {}", e.to_string().trim().replace('\n', " ")))?;
+        let sections: Self =
+            toml::from_str(&text).map_err(|e| format!("{source}: {}", toml_error_line(&e)))?;
         sections.validate().map_err(|e| format!("{source}: {e}"))?;
         Ok(sections)
     }

@@ -1,8 +1,8 @@
 //! One FMU instance: the FMI 2.0 co-simulation state machine around the plant library.
 //!
-//! The instance builds its flight exactly as `gtm sim` does (`sim::prepare` of a scenario made
-//! of the parameters, `sim::initial_state`, the multi-rate integrator with the same options)
-//! and computes its outputs with the same `sim::log_row`, so that an importer driving it with
+//! The instance flies the same `sim::Flight` as `gtm sim` and the plant process (prepared by
+//! `sim::prepare` from a scenario made of the parameters, with the multi-rate integrator) and
+//! lays its outputs out with the same `sim::log_row_of`, so that an importer driving it with
 //! the inputs of a scenario gets the scenario's log. Nothing is shared between instances.
 //!
 //! Errors carry the FMI status and a message naming the variable or the call; an error
@@ -13,10 +13,9 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::description::{self as fmi, vr};
-use nalgebra::DVector;
-use plant::dynamics::{outputs, Controls, Scratch};
-use plant::integrate::{Handoff, MultiRate, MultiRateOptions};
-use plant::sim::{self, scenario::Scenario, Prepared};
+use plant::dynamics::Controls;
+use plant::integrate::Handoff;
+use plant::sim::{self, scenario::Scenario, Flight, Integration, Prepared};
 
 /// fmi2Status values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -95,13 +94,9 @@ impl Default for Parameters {
     }
 }
 
-/// The flight being simulated.
-struct Flight {
-    prepared: Box<Prepared>,
-    integrator: MultiRate,
-    scratch: Scratch,
-    macro_step: f64,
-    steps: u64,
+/// The flight being simulated, and its outputs.
+struct Run {
+    flight: Flight<Box<Prepared>>,
     /// Output slot of each log column after time (None: a column the FMU does not carry).
     slots: Vec<Option<usize>>,
     outputs: Vec<f64>,
@@ -117,7 +112,7 @@ pub struct Instance {
     inputs: [f64; 4],
     start_time: f64,
     phase: Phase,
-    flight: Option<Flight>,
+    run: Option<Run>,
     output_count: usize,
 }
 
@@ -130,7 +125,7 @@ impl Instance {
             inputs: [0.0; 4],
             start_time: 0.0,
             phase: Phase::Instantiated,
-            flight: None,
+            run: None,
             output_count: fmi::output_names().len(),
         }
     }
@@ -142,7 +137,7 @@ impl Instance {
 
     /// Simulation time: the start time plus the macro steps taken.
     pub fn time(&self) -> f64 {
-        self.flight.as_ref().map_or(self.start_time, |f| self.start_time + f.steps as f64 * f.macro_step)
+        self.run.as_ref().map_or(self.start_time, |r| self.start_time + r.flight.time())
     }
 
     /// Runs `f`; an error moves the instance to its error phase.
@@ -210,12 +205,12 @@ impl Instance {
     }
 
     /// The flight for the current parameters, built now if it is missing or stale.
-    fn build(&mut self) -> Result<&mut Flight, FmuError> {
-        if self.flight.as_ref().is_none_or(|f| f.parameters != self.parameters) {
-            self.flight = None;
-            self.flight = Some(self.new_flight()?);
+    fn build(&mut self) -> Result<&mut Run, FmuError> {
+        if self.run.as_ref().is_none_or(|r| r.parameters != self.parameters) {
+            self.run = None;
+            self.run = Some(self.new_run()?);
         }
-        self.flight.as_mut().ok_or_else(|| error("no flight"))
+        self.run.as_mut().ok_or_else(|| error("no flight"))
     }
 
     fn data_path(&self) -> Result<PathBuf, FmuError> {
@@ -271,35 +266,22 @@ impl Instance {
         Scenario::from_toml_str(&text, "FMU parameters").map_err(|e| error(parameter_message(&e.to_string())))
     }
 
-    fn new_flight(&self) -> Result<Flight, FmuError> {
+    fn new_run(&self) -> Result<Run, FmuError> {
         let scenario = self.scenario()?;
         let prepared = sim::prepare(scenario, "FMU parameters", Path::new("/"))
             .map_err(|e| error(parameter_message(&e.to_string())))?;
-        let prepared = Box::new(prepared);
-        let model = &prepared.model;
-        let env = prepared.environment();
-        let i = &prepared.scenario.integrator;
-        let options = MultiRateOptions {
-            coupling_rate_hz: i.coupling_rate_hz,
-            elastic_substeps: i.elastic_substeps,
-            handoff: Handoff::PACED,
-            elastic_core: None,
-        };
-        let x0 = sim::initial_state(&prepared);
-        let integrator = MultiRate::new(model, &x0, &prepared.trim.controls, &env, options)
-            .map_err(|e| error(format!("integrator: {e}")))?;
+        let integration = Integration::Production { handoff: Handoff::PACED, elastic_core: None };
+        let flight =
+            Flight::new(Box::new(prepared), integration).map_err(|e| error(format!("integrator: {e}")))?;
         let names = fmi::output_names();
-        let slots = sim::log_columns(model)[1..].iter().map(|c| names.iter().position(|n| n == c)).collect();
-        Ok(Flight {
-            scratch: Scratch::new(model),
-            macro_step: 1.0 / i.coupling_rate_hz,
-            steps: 0,
+        let columns = sim::log_columns(&flight.prepared().model);
+        let slots = columns[1..].iter().map(|c| names.iter().position(|n| n == c)).collect();
+        Ok(Run {
+            flight,
             slots,
             outputs: vec![0.0; self.output_count],
             fresh: false,
             parameters: self.parameters.clone(),
-            integrator,
-            prepared,
         })
     }
 
@@ -318,9 +300,10 @@ impl Instance {
             s.expect_phase("DoStep", &[Phase::StepComplete])?;
             let start = s.start_time;
             let inputs = s.inputs;
-            let flight = s.flight.as_mut().ok_or_else(|| error("DoStep: no flight"))?;
-            let big_h = flight.macro_step;
-            let now = start + flight.steps as f64 * big_h;
+            let run = s.run.as_mut().ok_or_else(|| error("DoStep: no flight"))?;
+            let flight = &mut run.flight;
+            let big_h = flight.macro_step();
+            let now = start + flight.time();
             if !(t.is_finite() && (t - now).abs() <= 1e-6 * big_h) {
                 return Err(error(format!("DoStep: communication point {t} s, but the FMU is at {now} s")));
             }
@@ -330,17 +313,15 @@ impl Instance {
                     "DoStep: step {h} s is not a whole number of macro steps of {big_h} s (1/coupling_rate_hz)"
                 )));
             }
-            let p = &flight.prepared;
-            let env = p.environment();
-            let u = Self::controls(&p.trim.controls, &inputs);
+            let u = Self::controls(&flight.prepared().trim.controls, &inputs);
             for _ in 0..count as u64 {
-                flight.integrator.step(&p.model, &u, &env).map_err(|e| error(format!("DoStep: {e}")))?;
-                flight.steps += 1;
+                flight.apply(u);
+                flight.advance().map_err(|e| error(format!("DoStep: {e}")))?;
             }
-            if flight.integrator.state().iter().any(|v| !v.is_finite()) {
-                return Err(error(format!("DoStep: the flight diverged before {} s", start + flight.steps as f64 * big_h)));
+            if flight.diverged() {
+                return Err(error(format!("DoStep: the flight diverged before {} s", start + flight.time())));
             }
-            flight.fresh = false;
+            run.fresh = false;
             Ok(())
         })
     }
@@ -381,8 +362,8 @@ impl Instance {
                 r if (vr::INPUTS..vr::INPUTS + 4).contains(&r) => {
                     s.settable("SetReal", value_reference, false)?;
                     s.inputs[(r - vr::INPUTS) as usize] = value;
-                    if let Some(f) = &mut s.flight {
-                        f.fresh = false;
+                    if let Some(run) = &mut s.run {
+                        run.fresh = false;
                     }
                 }
                 _ => {
@@ -448,15 +429,15 @@ impl Instance {
             )?;
             let start = s.start_time;
             let inputs = s.inputs;
-            let flight = s.build()?;
+            let run = s.build()?;
             if is_trim {
-                let t = &flight.prepared.trim;
+                let t = &run.flight.prepared().trim;
                 let c = t.controls.to_array();
                 let values = [c[0], c[1], c[2], c[3], t.theta_rad, t.airspeed_m_s];
                 return Ok(values[(value_reference - vr::TRIM) as usize]);
             }
-            flight.refresh(start, &inputs)?;
-            Ok(flight.outputs[output.unwrap_or(0)])
+            run.refresh(start, &inputs)?;
+            Ok(run.outputs[output.unwrap_or(0)])
         })
     }
 
@@ -481,21 +462,18 @@ impl Instance {
     }
 }
 
-impl Flight {
+impl Run {
     /// The outputs at the current state with the current inputs (one evaluation of
     /// `dynamics::outputs`, laid out by `sim::log_row_of`).
     fn refresh(&mut self, start_time: f64, inputs: &[f64; 4]) -> Result<(), FmuError> {
         if self.fresh {
             return Ok(());
         }
-        let p = &self.prepared;
-        let env = p.environment();
-        let u = Instance::controls(&p.trim.controls, inputs);
-        let t = start_time + self.steps as f64 * self.macro_step;
-        let x: &DVector<f64> = self.integrator.state();
-        let fail = |e: plant::dynamics::DynamicsError| error(format!("outputs at {t} s: {e}"));
-        let o = outputs(&p.model, x, &u, &env, t, &mut self.scratch).map_err(fail)?;
-        let row = sim::log_row_of(&p.model, x, &u, t, &o);
+        let f = &mut self.flight;
+        let u = Instance::controls(&f.prepared().trim.controls, inputs);
+        let t = start_time + f.time();
+        let o = f.outputs(&u).map_err(|e| error(format!("outputs at {t} s: {e}")))?;
+        let row = sim::log_row_of(&f.prepared().model, f.state(), &u, t, &o);
         self.outputs.fill(0.0);
         for (value, slot) in row[1..].iter().zip(&self.slots) {
             if let Some(k) = slot {

@@ -51,20 +51,16 @@ struct Run {
     metrics: Option<FlightMetrics>,
 }
 
-fn fail(what: &Path, reason: impl std::fmt::Display) -> CliError {
-    CliError::Output { path: what.display().to_string(), reason: reason.to_string() }
-}
-
 /// The scenario files of `dir`, sorted by name.
 fn scenario_files(dir: &Path) -> Result<Vec<PathBuf>, CliError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| fail(dir, e))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| CliError::output(dir.display(), e))?;
     let mut files: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err(fail(dir, "no scenario files (*.toml)"));
+        return Err(CliError::output(dir.display(), "no scenario files (*.toml)"));
     }
     Ok(files)
 }
@@ -75,7 +71,7 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
         return Err(CliError::Argument { name: "--laws", reason: "at least one law".into() });
     }
     let files = scenario_files(&args.scenarios)?;
-    std::fs::create_dir_all(&args.out).map_err(|e| fail(&args.out, e))?;
+    std::fs::create_dir_all(&args.out).map_err(|e| CliError::output(args.out.display(), e))?;
     let base = args.prefix.clone().unwrap_or_else(|| format!("gtm_cmp_{}", std::process::id()));
     let mut runs = Vec::new();
     for (k, file) in files.iter().enumerate() {
@@ -119,9 +115,9 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
     });
     let path = args.out.join("compare.json");
     std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default() + "\n")
-        .map_err(|e| fail(&path, e))?;
+        .map_err(|e| CliError::output(path.display(), e))?;
     let path = args.out.join("compare.md");
-    std::fs::write(&path, &table).map_err(|e| fail(&path, e))?;
+    std::fs::write(&path, &table).map_err(|e| CliError::output(path.display(), e))?;
     Ok(table + &format!("wrote compare.md, compare.json and the flights in {}\n", args.out.display()))
 }
 

@@ -69,7 +69,7 @@ pub(crate) fn sibling(name: &str) -> Result<PathBuf, CliError> {
         Ok(path)
     } else {
         Err(CliError::output(
-            &path.display().to_string(),
+            path.display(),
             format!(
                 "{name} is missing beside gtm; build every process with `cargo build --release --workspace`"
             ),
@@ -100,7 +100,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     let prepared = sim::prepare(scenario, &source, &base).map_err(CliError::Sim)?;
     let plant_exe = sibling("gtm-plant")?;
     let controller_exe = sibling("gtm-controller")?;
-    std::fs::create_dir_all(&args.out).map_err(|e| CliError::output(&args.out.display().to_string(), e))?;
+    std::fs::create_dir_all(&args.out).map_err(|e| CliError::output(args.out.display(), e))?;
     let prefix = args.prefix.clone().unwrap_or_else(|| format!("gtm_fly_{}", std::process::id()));
     let ipc = |e: services::IpcError| CliError::output("iceoryx2", e);
     services::remove_dead_nodes(&prefix).map_err(ipc)?;
@@ -151,7 +151,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         let mut p = clone_command(&controller);
         p.arg("--out").arg(&dir);
         if generation > 1 {
-            std::fs::create_dir_all(&dir).map_err(|e| CliError::output(&dir.display().to_string(), e))?;
+            std::fs::create_dir_all(&dir).map_err(|e| CliError::output(dir.display(), e))?;
             let _ = std::fs::remove_file(dir.join("controller_summary.json"));
             // The profile is in the reference service's history already.
             p.args(["--reference-wait", "2"]);
@@ -327,9 +327,8 @@ pub(crate) fn read_if_written<T: for<'de> serde::Deserialize<'de>>(
 }
 
 pub(crate) fn read_log(path: &Path) -> Result<Log, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::output(&path.display().to_string(), e))?;
-    Log::from_csv(&text, &path.display().to_string())
-        .map_err(|e| CliError::output(&path.display().to_string(), e))
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::output(path.display(), e))?;
+    Log::from_csv(&text, &path.display().to_string()).map_err(|e| CliError::output(path.display(), e))
 }
 
 /// The combined summary: printed, and written as `fly_summary.json`; plots from the logs.

@@ -65,7 +65,7 @@ pub enum CliError {
 
 impl CliError {
     /// An [`CliError::Output`] failure of `what` (a file, a process, a service) for `reason`.
-    pub fn output(what: &str, reason: impl fmt::Display) -> Self {
+    pub fn output(what: impl fmt::Display, reason: impl fmt::Display) -> Self {
         Self::Output { path: what.to_string(), reason: reason.to_string() }
     }
 }

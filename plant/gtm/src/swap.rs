@@ -63,7 +63,7 @@ pub fn run_swap(args: &SwapArgs) -> Result<String, CliError> {
     if let Some(o) = &args.out {
         controller.arg("--out").arg(o);
     }
-    let mut child = controller.spawn().map_err(|e| CliError::output(&exe.display().to_string(), e))?;
+    let mut child = controller.spawn().map_err(|e| CliError::output(exe.display(), e))?;
     let mut t = String::new();
     let _ = writeln!(
         t,

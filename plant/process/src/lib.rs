@@ -22,7 +22,7 @@ pub mod stats;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::DVector;
 use schemas::config::{FailsafeHold, PlantRuntime};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
@@ -32,10 +32,9 @@ use schemas::wire::{
 };
 
 use gate::CommandGate;
-use plant::dynamics::{air_data, Controls, Environment, RigidState, StateLayout};
-use plant::integrate::{Handoff, MultiRate, MultiRateOptions, StepTimes};
-use plant::sim::inputs::controls_at;
-use plant::sim::{self, Prepared, SimError};
+use plant::dynamics::{Controls, FlightData, RigidState, StateLayout};
+use plant::integrate::{Handoff, MultiRate, StepTimes};
+use plant::sim::{self, Flight, Integration, Prepared, SimError};
 use stats::Stats;
 
 /// How long a lockstep plant waits on the command event before re-announcing its state (for a
@@ -159,7 +158,6 @@ struct Plant<'a> {
     p: &'a Prepared,
     runtime: PlantRuntime,
     mode: Mode,
-    env: Environment<'a>,
     state_tx: services::Sender<PlantState>,
     command_rx: services::Receiver<Command>,
     status_tx: services::Sender<PlantStatus>,
@@ -184,8 +182,6 @@ struct Plant<'a> {
     timing: Timing,
     /// How the main thread polls before a state's deadline and for its answer (real time).
     poller: schemas::timing::Poller,
-    /// The scenario's input delay between the clamped controls and the integrator.
-    delay: sim::ControlDelay,
 }
 
 /// Runs the plant in its own node of domain `prefix` until the scenario's end or SIGINT/SIGTERM.
@@ -200,14 +196,12 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         );
     }
     let node = services::node(run.prefix, "gtm-plant")?;
-    let env = p.environment();
     let runtime = p.scenario.plant;
     let ranges = runtime.command_limits().ranges();
     let mut plant = Plant {
         p,
         runtime,
         mode: run.mode,
-        env,
         state_tx: services::plant_state_sender(&node)?,
         command_rx: services::command_receiver(&node, true)?,
         status_tx: services::plant_status_sender(&node)?,
@@ -225,7 +219,6 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         sending: Duration::ZERO,
         timing: Timing::of(&runtime, 1.0 / p.scenario.integrator.coupling_rate_hz),
         poller: schemas::timing::Poller::spinning(),
-        delay: p.control_delay(),
     };
     plant.fly(run)
 }
@@ -245,12 +238,9 @@ impl Plant<'_> {
     fn fly(&mut self, run: &PlantRun) -> Result<PlantReport, PlantError> {
         let p = self.p;
         let model = &p.model;
-        let x0 = sim::initial_state(p);
         let placement = (self.mode == Mode::Realtime && self.runtime.pin_to_cores)
             .then(schemas::timing::Placement::on_this_machine);
-        let options = MultiRateOptions {
-            coupling_rate_hz: p.scenario.integrator.coupling_rate_hz,
-            elastic_substeps: p.scenario.integrator.elastic_substeps,
+        let integration = Integration::Production {
             // Lockstep: steps a round trip to the controller apart, which the elastic thread
             // polls through yielding (a busy poll took a core from the controller). Real time:
             // the jobs come at the coupling rate; on a core of its own the elastic thread
@@ -262,8 +252,7 @@ impl Plant<'_> {
             },
             elastic_core: placement.map(|cores| cores.elastic),
         };
-        let mut integrator =
-            MultiRate::new(model, &x0, &p.trim.controls, &self.env, options).map_err(SimError::Integrator)?;
+        let mut flight = Flight::new(p, integration)?;
         // Pinned after the integrator started its threads: the elastic thread pins itself, the
         // propagator worker keeps the process's cores.
         if let Some(cores) = placement {
@@ -276,11 +265,12 @@ impl Plant<'_> {
                 eprintln!("gtm-plant: {e}");
             }
         }
-        let period = 1.0 / options.coupling_rate_hz;
+        let period = flight.macro_step();
+        let coupling_rate_hz = p.scenario.integrator.coupling_rate_hz;
         let steps = (run.duration_s / period).round() as u64;
         let mut progress = run.verbose.then(|| gtm_runtime::Progress::new("gtm-plant", run.duration_s, "s"));
-        let log_every = ((options.coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
-        let status_every = ((options.coupling_rate_hz / self.runtime.status_rate_hz).round() as u64).max(1);
+        let log_every = ((coupling_rate_hz / p.scenario.output.log_rate_hz).round() as u64).max(1);
+        let status_every = ((coupling_rate_hz / self.runtime.status_rate_hz).round() as u64).max(1);
         let columns = sim::log_columns(model);
         let log_rate = p.scenario.output.log_rate_hz;
         let mut log = match run.log {
@@ -292,7 +282,7 @@ impl Plant<'_> {
         let mut interrupted = false;
         let mut diverged_at_s = None;
         let timing = self.timing;
-        self.prepare_state(0, &integrator, 0.0, 0, 0);
+        self.prepare_state(&mut flight, 0, 0)?;
         self.send_state()?;
         // Real time: state k's deadline is t₀ + k P, t₀ when the first answer arrived (a
         // controller designing its law at start-up is not a missed deadline).
@@ -322,15 +312,15 @@ impl Plant<'_> {
             }
             let computing = Instant::now();
             self.sending = Duration::ZERO;
-            let u = self.apply(command, t);
+            let u = self.apply(&mut flight, command, t);
             if let (Some(log), 0) = (&mut log, k % log_every) {
                 push_log_row(log.rows(), &self.sample, &u);
                 log.hand_over();
             }
             let integrating = Instant::now();
-            integrator.step(model, &u, &self.env).map_err(SimError::Integrator)?;
+            flight.advance()?;
             let integrated = integrating.elapsed();
-            if !integrator.state().iter().all(|v| v.is_finite()) {
+            if flight.diverged() {
                 diverged_at_s = Some(t + period);
                 break;
             }
@@ -338,7 +328,7 @@ impl Plant<'_> {
             k += 1;
             let flags = if k == steps { plant_flags::FINISHED } else { 0 };
             let deadline = clock.map_or(0, |t0| t0 + k * timing.period_ns);
-            self.prepare_state(k, &integrator, k as f64 * period, flags, deadline);
+            self.prepare_state(&mut flight, flags, deadline)?;
             // Off the critical path: the notifications of the commands taken while polling
             // (counted with the sends, as the step's IPC).
             let acknowledging = Instant::now();
@@ -383,7 +373,7 @@ impl Plant<'_> {
             self.stats.step_overhead.record(overhead.as_nanos() as u64);
         }
         if let (Some(log), true) = (&mut log, steps > 0 && k == steps) {
-            push_log_row(log.rows(), &self.sample, &self.applied.0);
+            push_log_row(log.rows(), &self.sample, &flight.applied());
         }
         if interrupted || diverged_at_s.is_some() {
             // Tell the controllers the flight is over.
@@ -400,7 +390,7 @@ impl Plant<'_> {
         if let Some(p) = &progress {
             p.finish();
         }
-        let (omega_macro, omega_elastic) = integrator.stiffest_omega_h();
+        let production = flight.multirate();
         Ok(PlantReport {
             stats: std::mem::take(&mut self.stats),
             gate: self.gate.clone(),
@@ -409,10 +399,10 @@ impl Plant<'_> {
             interrupted,
             ended_in_failsafe: self.failsafe,
             diverged_at_s,
-            omega_h: (omega_macro, omega_elastic),
-            elastic_substeps: integrator.elastic_substeps(),
-            propagator_refreshes: integrator.propagator_refreshes(),
-            integrator_times: integrator.step_times(),
+            omega_h: flight.omega_h(),
+            elastic_substeps: flight.inner_steps(),
+            propagator_refreshes: production.map_or(0, MultiRate::propagator_refreshes),
+            integrator_times: production.map(MultiRate::step_times).unwrap_or_default(),
             schedule: [
                 timing.period_ns,
                 timing.command_window_ns,
@@ -548,7 +538,7 @@ impl Plant<'_> {
     /// The controls for the step from `t`: the command (or the failsafe hold) plus the
     /// scenario's open-loop inputs, clamped to the limits, then delayed by the scenario's
     /// input delay (what reaches the integrator, and what is published as applied).
-    fn apply(&mut self, command: Option<Command>, t: f64) -> Controls {
+    fn apply(&mut self, flight: &mut Flight<&Prepared>, command: Option<Command>, t: f64) -> Controls {
         let base = match command {
             Some(c) => {
                 if self.failsafe {
@@ -573,20 +563,26 @@ impl Plant<'_> {
             }
         };
         let trim = self.p.trim.controls.to_array();
-        let open_loop = controls_at(&self.p.trim.controls, &self.p.inputs, t).to_array();
+        let open_loop = flight.open_loop_controls().to_array();
         let mut u = base.to_array();
         for (i, v) in u.iter_mut().enumerate() {
             *v = (*v + open_loop[i] - trim[i]).clamp(self.ranges[i][0], self.ranges[i][1]);
         }
-        self.applied.0 = self.delay.pass(Controls::from_array(u));
+        self.applied.0 = flight.apply(Controls::from_array(u));
         self.applied.0
     }
 
-    /// Fills the state sample of step `k` from the integrator, for [`Self::send_state`].
-    fn prepare_state(&mut self, k: u64, integrator: &MultiRate, t: f64, flags: u32, deadline_ns: u64) {
-        self.fill_sample(integrator.state(), &integrator.applied_force(), t);
+    /// Fills the state sample of the flight's current step, for [`Self::send_state`].
+    fn prepare_state(
+        &mut self,
+        flight: &mut Flight<&Prepared>,
+        flags: u32,
+        deadline_ns: u64,
+    ) -> Result<(), PlantError> {
+        let air = flight.flight_data()?;
+        self.fill_sample(flight.state(), &air, flight.time());
         let s = &mut self.sample;
-        s.header.sequence = k + 1;
+        s.header.sequence = flight.steps() + 1;
         s.flags = flags
             | if self.failsafe { plant_flags::FAILSAFE } else { 0 }
             | if self.mode == Mode::Lockstep { plant_flags::LOCKSTEP } else { 0 };
@@ -598,6 +594,7 @@ impl Plant<'_> {
             0 => (0, 0, 0),
             d => (d, self.timing.period_ns, self.timing.command_window_ns),
         };
+        Ok(())
     }
 
     /// Publishes the prepared state sample; returns when it was sent (CLOCK_MONOTONIC, ns).
@@ -611,11 +608,10 @@ impl Plant<'_> {
         Ok(s.header.sent_ns)
     }
 
-    /// The state's quantities (allocation-free; the load factor and specific force from the
-    /// integrator's applied force, without a force balance of its own).
-    fn fill_sample(&mut self, x: &DVector<f64>, force: &Vector3<f64>, t: f64) {
+    /// The state's quantities, with the air data `air` of state `x` at time `t`
+    /// (allocation-free with the production integrator: [`Flight::flight_data`]).
+    fn fill_sample(&mut self, x: &DVector<f64>, air: &FlightData, t: f64) {
         let model = &self.p.model;
-        let air = air_data(model, x, force, &self.env, t);
         let layout = StateLayout::of(model);
         let r = RigidState::of(&layout, x);
         let s = &mut self.sample;

@@ -92,7 +92,7 @@ use crate::dynamics::{
     force_balance, Controls, DynamicsError, Environment, RigidState, Scratch, StateLayout,
 };
 use crate::frames::euler_rates;
-use crate::linalg::dot;
+use crate::linalg::{central_difference, dot};
 use crate::modal::{symmetric_definite_eigen, ModalError};
 use crate::model::{Model, Support};
 use crate::structure::mass::MassTerms;
@@ -1039,6 +1039,9 @@ fn control_effectiveness(
         if scale <= 0.0 {
             continue;
         }
+        // The central difference accumulated as s f(+δ) − s f(−δ), s = 1/(2 δ q̄), rather
+        // than by `linalg::central_difference`'s (f(+δ) − f(−δ))/(2 δ q̄): the two differ in
+        // the last bit, and the production integrator's logs are kept bit-identical.
         let mut column = DVector::zeros(layout.n_dof());
         for sign in [1.0, -1.0] {
             let mut u = base;
@@ -1095,19 +1098,17 @@ fn aeroelastic_feedback(
     let mut damping = DMatrix::zeros(n + 3, n_e);
     let delta = 1e-4;
     for k in 0..n_e {
-        let mut plus = x0.clone();
-        let mut minus = x0.clone();
-        let column = frame.d.column(k);
-        plus.rows_mut(StateLayout::ELASTIC, n_e).axpy(delta, &column, 1.0);
-        minus.rows_mut(StateLayout::ELASTIC, n_e).axpy(-delta, &column, 1.0);
-        let d = (elastic_forcing(&plus)? - elastic_forcing(&minus)?) / (2.0 * delta * q_bar);
+        let d = central_difference(delta, q_bar, |h| {
+            let mut x = x0.clone();
+            x.rows_mut(StateLayout::ELASTIC, n_e).axpy(h, &frame.d.column(k), 1.0);
+            elastic_forcing(&x)
+        })?;
         stiffness.set_column(k, &d);
-        let mut plus = x0.clone();
-        let mut minus = x0.clone();
-        let velocity = frame.phi.column(6 + k);
-        plus.rows_mut(layout.velocity(), layout.n_dof()).axpy(delta, &velocity, 1.0);
-        minus.rows_mut(layout.velocity(), layout.n_dof()).axpy(-delta, &velocity, 1.0);
-        let d = (elastic_forcing(&plus)? - elastic_forcing(&minus)?) / (2.0 * delta * over_speed);
+        let d = central_difference(delta, over_speed, |h| {
+            let mut x = x0.clone();
+            x.rows_mut(layout.velocity(), layout.n_dof()).axpy(h, &frame.phi.column(6 + k), 1.0);
+            elastic_forcing(&x)
+        })?;
         damping.set_column(k, &d);
     }
     Ok(AeroelasticFeedback {

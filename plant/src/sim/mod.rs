@@ -2,6 +2,7 @@
 //! drive): the faulty aircraft of `[fault]`, trim, inputs (through the input delay) and wind,
 //! the chosen integrator, a decimated log and a summary.
 
+mod flight;
 pub mod inputs;
 pub mod scenario;
 pub mod signals;
@@ -15,13 +16,13 @@ use nalgebra::DVector;
 use crate::atmosphere::isa;
 use crate::data::{AircraftData, AircraftFault};
 use crate::dynamics::{outputs, Controls, DynamicsError, Environment, Outputs, Scratch, StateLayout};
-use crate::integrate::{DormandPrince, MultiRate, MultiRateError, MultiRateOptions, Rk4, Tolerances};
+use crate::integrate::MultiRateError;
 use crate::model::{Model, ModelError, ModelOptions};
 use crate::trim::{trim_level_flight, Trim, TrimError, TrimRequest};
-use inputs::{
-    controls_at, design_gust_velocity, ControlInput, DiscreteGust, GustDirection, ScenarioWind, Turbulence,
-};
-use scenario::{IntegratorKind, Scenario, ScenarioError};
+use inputs::{design_gust_velocity, ControlInput, DiscreteGust, GustDirection, ScenarioWind, Turbulence};
+use scenario::{Scenario, ScenarioError};
+
+pub use flight::{Flight, Integration};
 
 /// Elastic modal amplitudes written to the log.
 pub use signals::LOGGED_MODES;
@@ -198,44 +199,6 @@ fn scenario_wind(s: &Scenario, trim: &Trim, model: &Model) -> ScenarioWind {
     ScenarioWind { gust, turbulence }
 }
 
-/// The integrator driven one macro step at a time (controls held over the step).
-enum Driver {
-    MultiRate(Box<MultiRate>),
-    Rk4 { rk4: Box<Rk4>, x: DVector<f64>, substeps: usize, h: f64 },
-    Dopri { dp: Box<DormandPrince>, x: DVector<f64> },
-}
-
-impl Driver {
-    fn state(&self) -> &DVector<f64> {
-        match self {
-            Self::MultiRate(m) => m.state(),
-            Self::Rk4 { x, .. } | Self::Dopri { x, .. } => x,
-        }
-    }
-
-    fn step(
-        &mut self,
-        model: &Model,
-        u: &Controls,
-        env: &Environment,
-        t: f64,
-        macro_step: f64,
-    ) -> Result<(), SimError> {
-        match self {
-            Self::MultiRate(m) => m.step(model, u, env).map_err(SimError::Integrator),
-            Self::Rk4 { rk4, x, substeps, h } => {
-                for k in 0..*substeps {
-                    rk4.step(model, x, u, env, t + k as f64 * *h, *h).map_err(SimError::Dynamics)?;
-                }
-                Ok(())
-            }
-            Self::Dopri { dp, x } => {
-                dp.advance(model, x, u, env, t, t + macro_step).map_err(SimError::Dynamics)
-            }
-        }
-    }
-}
-
 /// Time histories: column names (with units) and rows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Log {
@@ -314,83 +277,40 @@ impl Summary {
     }
 }
 
-/// Runs a prepared scenario; `progress` is called with the fraction done (0..1) about a
-/// hundred times.
+/// Runs a prepared scenario ([`Flight`] with the scenario's integrator); `progress` is called
+/// with the fraction done (0..1) about a hundred times.
 pub fn run(p: &Prepared, progress: &mut dyn FnMut(f64)) -> Result<(Log, Summary), SimError> {
     let s = &p.scenario;
-    let model = &p.model;
-    let env = p.environment();
-    let x0 = initial_state(p);
-    let macro_step = 1.0 / s.integrator.coupling_rate_hz;
-    let steps = (s.duration_s / macro_step).round() as u64;
+    let mut flight = Flight::new(p, Integration::AsScenario)?;
+    let steps = (s.duration_s / flight.macro_step()).round() as u64;
     let log_every = ((s.integrator.coupling_rate_hz / s.output.log_rate_hz).round() as u64).max(1);
-    let omega_max = model.modes.omega_squared.last().copied().unwrap_or(0.0).max(0.0).sqrt();
-    let (mut driver, integrator, inner_step) = driver_for(p, &x0, &env, macro_step)?;
-    let mut log = Log { columns: log_columns(model), rows: Vec::new() };
-    let mut scratch = Scratch::new(model);
+    let mut log = Log { columns: log_columns(&p.model), rows: Vec::new() };
     let start = Instant::now();
     let report_every = (steps / 100).max(1);
-    let mut delay = p.control_delay();
     for k in 0..=steps {
-        let t = k as f64 * macro_step;
-        let u = delay.pass(controls_at(&p.trim.controls, &p.inputs, t));
+        flight.apply(flight.open_loop_controls());
         if k % log_every == 0 {
-            log.rows.push(log_row(model, driver.state(), &u, &env, t, &mut scratch)?);
+            log.rows.push(flight.log_row()?);
         }
         if k == steps {
             break;
         }
-        driver.step(model, &u, &env, t, macro_step)?;
+        flight.advance()?;
         if k % report_every == 0 {
             progress(k as f64 / steps as f64);
         }
     }
     progress(1.0);
     let summary = Summary {
-        sim_time_s: steps as f64 * macro_step,
+        sim_time_s: flight.time(),
         wall_time_s: start.elapsed().as_secs_f64(),
         steps,
-        integrator,
-        stiffest_mode_hz: omega_max / std::f64::consts::TAU,
-        omega_h: (omega_max * macro_step, omega_max * inner_step),
-        inner_steps: (macro_step / inner_step).round() as usize,
+        integrator: flight.integrator_name(),
+        stiffest_mode_hz: flight.stiffest_omega() / std::f64::consts::TAU,
+        omega_h: flight.omega_h(),
+        inner_steps: flight.inner_steps(),
     };
     Ok((log, summary))
-}
-
-fn driver_for(
-    p: &Prepared,
-    x0: &DVector<f64>,
-    env: &Environment,
-    macro_step: f64,
-) -> Result<(Driver, &'static str, f64), SimError> {
-    let i = &p.scenario.integrator;
-    Ok(match i.kind {
-        IntegratorKind::Multirate => {
-            let options = MultiRateOptions {
-                coupling_rate_hz: i.coupling_rate_hz,
-                elastic_substeps: i.elastic_substeps,
-                ..MultiRateOptions::default()
-            };
-            let m =
-                MultiRate::new(&p.model, x0, &p.trim.controls, env, options).map_err(SimError::Integrator)?;
-            let inner_step = macro_step / m.elastic_substeps() as f64;
-            (Driver::MultiRate(Box::new(m)), "multirate", inner_step)
-        }
-        IntegratorKind::Rk4 => {
-            let substeps = (macro_step / i.rk4_step_s).round() as usize;
-            let h = macro_step / substeps as f64;
-            (Driver::Rk4 { rk4: Box::new(Rk4::new(&p.model)), x: x0.clone(), substeps, h }, "rk4", h)
-        }
-        IntegratorKind::Dopri5 => {
-            let tolerances = Tolerances { relative: i.relative_tolerance, absolute: i.absolute_tolerance };
-            (
-                Driver::Dopri { dp: Box::new(DormandPrince::new(&p.model, tolerances)), x: x0.clone() },
-                "dopri5",
-                macro_step,
-            )
-        }
-    })
 }
 
 /// The trim state plus the scenario's `[initial]` perturbation.

@@ -445,7 +445,7 @@ impl Scenario {
         let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError {
             source: source.to_string(),
             field: String::new(),
-            reason: e.to_string().trim().replace('\n', " "),
+            reason: schemas::config::toml_error_line(&e),
         })?;
         scenario.validate(source)?;
         Ok(scenario)
