@@ -8,7 +8,10 @@
 //! - with a signing key, unsigned and wrongly signed commands are refused and counted, a
 //!   correctly signed one is accepted;
 //! - random datagrams, truncated and corrupted frames are counted and dropped, and the bridge
-//!   keeps serving.
+//!   keeps serving;
+//! - a ground station's connect requests (QGroundControl's sequence, the legacy requests,
+//!   message intervals, COMMAND_INT, a command no dialect knows) are each answered once, at
+//!   once, and what the answers and the new streams say is true of the flight.
 
 use std::collections::HashMap;
 use std::net::UdpSocket;
@@ -69,7 +72,13 @@ fn fly_with_client(test: &str, text: &str, mode: &str, client_args: &[&str], bri
         .args(["--port", &port.to_string(), "--out", out.to_str().unwrap()])
         .spawn()
         .expect("python3 with pymavlink (installed by .ci/run)");
-    std::thread::sleep(Duration::from_millis(500));
+    // The processes start once the client listens (importing pymavlink takes a while).
+    let ready = dir.join("client.json.ready");
+    let listening = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        ready.exists()
+    });
+    assert!(listening, "the client did not start listening within 10 s");
     let (s, d) = (path.to_str().unwrap(), dir.to_str().unwrap());
     let common = ["--scenario", s, "--prefix", &p, "--out", d, "--quiet"];
     let bridge = Proc::spawn("gtm-bridge", &[&common[..], &["--gcs", &gcs], bridge_args].concat());
@@ -254,12 +263,103 @@ fn noise_and_truncated_frames_are_counted_and_the_bridge_keeps_serving() {
     let sent = &run.client["sent"];
     println!("client sent {sent}");
     assert_eq!(run.client["ack_after"], 0, "no acknowledgement after the burst");
+    // Random requests and commands (random ids, NaN and infinite parameters): each answered.
+    let (commands, acks) = (number(&run.client, &["commands"]), number(&run.client, &["protocol_acks"]));
+    println!("{commands} random commands, {acks} acknowledgements");
+    assert!(acks >= commands && acks <= commands + 1.0, "{acks} acknowledgements of {commands} commands");
     let b = &run.bridge;
     for kind in ["noise", "truncated", "bad_checksum"] {
         assert!(number(b, &["defects", kind]) > 0.0, "no {kind} counted: {b}");
     }
     // Each corrupted frame is refused (the flipped bit breaks its checksum, or its length
-    // makes it truncated); none is acted on.
+    // makes it truncated) and no random request changes the reference: none is acted on.
     assert_eq!(number(b, &["profiles_published"]), 1.0, "only the final valid command changes the reference");
     assert!(number(b, &["datagrams"]) >= number(sent, &["random"]) * 0.9);
+}
+
+/// MAV_RESULT values.
+const ACCEPTED: f64 = 0.0;
+const DENIED: f64 = 2.0;
+const UNSUPPORTED: f64 = 3.0;
+
+#[test]
+fn a_ground_stations_connect_requests_are_all_answered_at_once() {
+    let _one_at_a_time = exclusive();
+    let client = ["connect", "--seconds", "4"];
+    let run = fly_with_client("connect", &flight(16.0, ""), "realtime", &client, &[]);
+    let steps = &run.client["steps"];
+    let step = |name: &str| &steps[name];
+    // Every command answered once, well inside QGroundControl's 1 s acknowledgement timeout
+    // (the bridge's loop wakes every 2 ms), addressed to the requester.
+    for (name, result) in [
+        ("autopilot_version", ACCEPTED),
+        ("available_modes", UNSUPPORTED),
+        ("component_metadata", UNSUPPORTED),
+        ("home_position", ACCEPTED),
+        ("get_home_position", ACCEPTED),
+        ("capabilities", ACCEPTED),
+        ("gps_raw_int", ACCEPTED),
+        ("extended_sys_state", ACCEPTED),
+        ("unknown_command", UNSUPPORTED),
+        ("set_interval", ACCEPTED),
+        ("too_fast", DENIED),
+        ("get_interval", ACCEPTED),
+    ] {
+        let s = step(name);
+        let seconds = s["ack_s"].as_f64().unwrap_or_else(|| panic!("{name}: no answer within 1 s: {s}"));
+        println!("{name}: result {} in {:.1} ms", s["result"], seconds * 1e3);
+        assert_eq!(number(s, &["result"]), result, "{name}: {s}");
+        assert!(seconds < 0.5, "{name}: answered after {seconds} s");
+        assert_eq!(s["ack_target"], serde_json::json!([255, 190]), "{name}: {s}");
+        if s["reply"].is_string() {
+            assert!(s["reply_message"].is_object(), "{name}: no {} after the acknowledgement", s["reply"]);
+        }
+    }
+    let list = step("mission_list");
+    println!("mission list: {list}");
+    assert!(list["seconds"].as_f64().is_some_and(|s| s < 0.5), "the mission list took {list}");
+    assert_eq!((number(list, &["count"]), number(list, &["mission_type"])), (0.0, 0.0));
+    let int = step("command_int");
+    assert_eq!(number(int, &["result"]), ACCEPTED, "COMMAND_INT: {int}");
+    // What the answers say.
+    let version = &step("autopilot_version")["reply_message"];
+    let capabilities = number(version, &["capabilities"]) as u64;
+    // MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET; no mission or parameter protocol claimed.
+    assert_eq!(capabilities, 8192 | 8 | 64, "capabilities {capabilities:#x}");
+    let home = &step("home_position")["reply_message"];
+    assert_eq!((number(home, &["latitude"]), number(home, &["longitude"])), (379_402_000.0, -754_664_000.0));
+    let gps = &step("gps_raw_int")["reply_message"];
+    assert_eq!(number(gps, &["fix_type"]), 3.0);
+    assert!((number(gps, &["alt"]) / 1000.0 - 9144.0).abs() < 50.0, "{gps}");
+    assert_eq!(number(&step("extended_sys_state")["reply_message"], &["landed_state"]), 2.0);
+    assert_eq!(number(&step("get_interval")["reply_message"], &["interval_us"]), 100_000.0);
+    // (The unknown command's acknowledgement was matched by its command id, 45 000.)
+    // Streams: GPS_RAW_INT, EXTENDED_SYS_STATE and HOME_POSITION arrive unasked; ATTITUDE at
+    // the 10 Hz asked for after MAV_CMD_SET_MESSAGE_INTERVAL (simulated time stamps over the
+    // last 3 s of the recording).
+    for kind in ["GPS_RAW_INT", "EXTENDED_SYS_STATE", "HOME_POSITION", "STATUSTEXT"] {
+        assert!(messages(&run.client, kind).count() > 0, "no {kind}");
+    }
+    let set_at = number(&run.client, &["interval_set_at"]);
+    let stamps: Vec<f64> = messages(&run.client, "ATTITUDE")
+        .filter(|m| number(m, &["_wall"]) > set_at + 0.5)
+        .map(|m| number(m, &["time_boot_ms"]) / 1000.0)
+        .collect();
+    let rate = (stamps.len() - 1) as f64 / (stamps.last().unwrap() - stamps[0]);
+    println!("ATTITUDE after SET_MESSAGE_INTERVAL 100 ms: {rate:.2} Hz over {} messages", stamps.len());
+    assert!((rate - 10.0).abs() < 0.5, "ATTITUDE at {rate} Hz");
+    // The heartbeat flags no custom mode; SYS_STATUS reports healthy sensors and loops in flight.
+    assert!(messages(&run.client, "HEARTBEAT").all(|m| number(m, &["base_mode"]) as u64 & 1 == 0));
+    let status = messages(&run.client, "SYS_STATUS").last().expect("SYS_STATUS");
+    let present = number(status, &["onboard_control_sensors_present"]) as u64;
+    let health = number(status, &["onboard_control_sensors_health"]) as u64;
+    let enabled = number(status, &["onboard_control_sensors_enabled"]) as u64;
+    println!("SYS_STATUS present {present:#x} enabled {enabled:#x} health {health:#x}");
+    assert_eq!((present, enabled), (health, health), "SYS_STATUS in flight: {status}");
+    for bit in [1, 2, 4, 8, 16, 32, 1024, 2048, 8192, 32768] {
+        assert!(health & bit != 0, "bit {bit:#x} not healthy: {health:#x}");
+    }
+    let texts: Vec<&str> = messages(&run.client, "STATUSTEXT").filter_map(|m| m["text"].as_str()).collect();
+    assert!(texts.iter().any(|t| t.contains("(baseline) holds authority")), "{texts:?}");
+    assert!(number(&run.bridge, &["answered", "AUTOPILOT_VERSION"]) >= 2.0);
 }

@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """A third-party MAVLink ground station for the bridge tests: pymavlink.
 
-Listens for the bridge's telemetry on udpin:127.0.0.1:PORT and, depending on the mode, sends
-commands back to the address the telemetry came from. Writes what it saw as JSON to --out.
+Listens for the bridge's telemetry on udpin:127.0.0.1:PORT (and writes OUT.ready once it
+does) and, depending on the mode, sends commands back to the address the telemetry came
+from. Writes what it saw as JSON to --out.
 
 Modes:
   telemetry  record every message for --seconds
@@ -11,6 +12,10 @@ Modes:
   signing    unsigned, wrongly signed and correctly signed change-speed commands (--key)
   fuzz       random datagrams, truncated and corrupted frames to --bridge-port, then one valid
              command
+  connect    QGroundControl's connect requests in its order (AUTOPILOT_VERSION, AVAILABLE_MODES,
+             COMPONENT_METADATA, the mission list), the legacy requests, message intervals, a
+             COMMAND_INT and a command id no dialect knows, each sent once and timed to its
+             answer; then records until --seconds
 """
 import argparse
 import json
@@ -27,6 +32,13 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 MAV_CMD_DO_CHANGE_ALTITUDE = 186
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_CMD_GET_HOME_POSITION = 410
+MAV_CMD_GET_MESSAGE_INTERVAL = 510
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+# No dialect defines it: the bridge must still acknowledge it.
+UNKNOWN_COMMAND = 45000
 
 
 def connect(port):
@@ -139,16 +151,139 @@ def fuzz(args, m, seen, t0):
             sock.sendto(bytes(bad), bridge)
             sent["corrupted"] += 1
         drain(m, 0.01, seen, t0)
+    # The request and mission protocols with random contents: random command ids (known or
+    # not; the seeded sequence holds no setpoint command) with random parameters (NaN and
+    # infinities among them), as COMMAND_LONG and COMMAND_INT, and mission requests of random
+    # types. Each command must be acknowledged.
+    specials = [float("nan"), float("inf"), -float("inf"), -1.0, 0.0, 1e30, 24.0, 148.0, 242.0, 30.0]
+    commands = 0
+    first = len(seen)
+    for k in range(300):
+        command = rng.choice([512, 511, 510, 520, 410, rng.randint(0, 65535)])
+        params = [rng.choice(specials) if rng.random() < 0.5 else rng.uniform(-1e6, 1e6) for _ in range(7)]
+        if k % 3 == 0:
+            m.mav.command_int_send(system, 1, 0, command, 0, 0, *params[:4], rng.randint(-2**31, 2**31 - 1),
+                                   rng.randint(-2**31, 2**31 - 1), params[6])
+        else:
+            m.mav.command_long_send(system, 1, command, 0, *params)
+        commands += 1
+        if k % 10 == 0:
+            m.mav.mission_request_list_send(system, 1, rng.randint(0, 255))
+        drain(m, 0.002, seen, t0)
+    drain(m, 1.0, seen, t0)
+    protocol_acks = sum(1 for d in seen[first:] if d["mavpackettype"] == "COMMAND_ACK")
     # Still serving: a valid command is acknowledged.
     command_long(m, system, MAV_CMD_DO_CHANGE_SPEED, [0.0, 243.0])
     ack = wait_type(m, "COMMAND_ACK", 5, seen, t0)
     drain(m, 1.5, seen, t0)
-    return {"sent": sent, "ack_after": None if ack is None else ack.result}
+    return {
+        "sent": sent,
+        "commands": commands,
+        "protocol_acks": protocol_acks,
+        "ack_after": None if ack is None else ack.result,
+    }
+
+
+def exchange(m, send, answered, timeout, seen, t0):
+    """Calls send() once and waits up to `timeout` s until answered(messages so far) holds;
+    returns the seconds it took, or None."""
+    start = time.monotonic()
+    first = len(seen)
+    send()
+    while time.monotonic() - start < timeout:
+        msg = m.recv_match(blocking=True, timeout=0.02)
+        if msg is None or msg.get_type() == "BAD_DATA":
+            continue
+        seen.append(record(msg, t0))
+        if answered(seen[first:]):
+            return time.monotonic() - start
+    return None
+
+
+def request(m, system, command, params, reply, seen, t0, timeout=1.0):
+    """A command sent once: its acknowledgement's result and delay, and (when `reply` names a
+    message) the delay of that message after it."""
+    out = {"command": command, "result": None, "ack_s": None, "reply": reply, "reply_s": None}
+
+    def acked(new):
+        for d in new:
+            if d["mavpackettype"] == "COMMAND_ACK" and d["command"] == command and out["result"] is None:
+                out["result"] = d["result"]
+                out["ack_target"] = [d.get("target_system"), d.get("target_component")]
+        return out["result"] is not None and (reply is None or any(d["mavpackettype"] == reply for d in new))
+
+    out["ack_s"] = exchange(m, lambda: command_long(m, system, command, params), acked, timeout, seen, t0)
+    if reply is not None:
+        got = [d for d in seen if d["mavpackettype"] == reply]
+        out["reply_s"] = out["ack_s"]
+        out["reply_message"] = got[-1] if got else None
+    return out
+
+
+def connect_sequence(args, m, seen, t0):
+    hb = wait_type(m, "HEARTBEAT", 20, seen, t0)
+    if hb is None:
+        return {"error": "no heartbeat"}
+    system = hb.get_srcSystem()
+    # The flight is under way once positions arrive.
+    wait_type(m, "GLOBAL_POSITION_INT", 20, seen, t0, lambda g: g.time_boot_ms >= 500)
+    steps = {}
+    # QGroundControl's order on connect.
+    steps["autopilot_version"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [148], "AUTOPILOT_VERSION", seen, t0)
+    steps["available_modes"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [435], None, seen, t0)
+    steps["component_metadata"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [397], None, seen, t0)
+    count = {}
+
+    def mission_count(new):
+        for d in new:
+            if d["mavpackettype"] == "MISSION_COUNT":
+                count.update(d)
+        return bool(count)
+
+    seconds = exchange(m, lambda: m.mav.mission_request_list_send(system, 1, 0), mission_count, 1.5, seen, t0)
+    if count:
+        m.mav.mission_ack_send(system, 1, 0, 0)
+    steps["mission_list"] = {"seconds": seconds, "count": count.get("count"), "mission_type": count.get("mission_type")}
+    # The other requests ground stations make.
+    steps["home_position"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [242], "HOME_POSITION", seen, t0)
+    steps["get_home_position"] = request(m, system, MAV_CMD_GET_HOME_POSITION, [], "HOME_POSITION", seen, t0)
+    steps["capabilities"] = request(
+        m, system, MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, [1], "AUTOPILOT_VERSION", seen, t0
+    )
+    steps["gps_raw_int"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [24], "GPS_RAW_INT", seen, t0)
+    steps["extended_sys_state"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [245], "EXTENDED_SYS_STATE", seen, t0)
+    steps["unknown_command"] = request(m, system, UNKNOWN_COMMAND, [], None, seen, t0)
+    steps["set_interval"] = request(m, system, MAV_CMD_SET_MESSAGE_INTERVAL, [30, 100000], None, seen, t0)
+    steps["too_fast"] = request(m, system, MAV_CMD_SET_MESSAGE_INTERVAL, [30, 10], None, seen, t0)
+    steps["get_interval"] = request(m, system, MAV_CMD_GET_MESSAGE_INTERVAL, [30], "MESSAGE_INTERVAL", seen, t0)
+    # COMMAND_INT: a change of speed to the speed in force.
+    vfr = wait_type(m, "VFR_HUD", 5, seen, t0)
+    speed = vfr.airspeed if vfr is not None else 240.0
+    result = {}
+
+    def int_acked(new):
+        for d in new:
+            if d["mavpackettype"] == "COMMAND_ACK" and d["command"] == MAV_CMD_DO_CHANGE_SPEED:
+                result["result"] = d["result"]
+        return bool(result)
+
+    seconds = exchange(
+        m,
+        lambda: m.mav.command_int_send(system, 1, 0, MAV_CMD_DO_CHANGE_SPEED, 0, 0, 0, speed, 0, 0, 0, 0, 0),
+        int_acked,
+        1.0,
+        seen,
+        t0,
+    )
+    steps["command_int"] = {"seconds": seconds, "result": result.get("result")}
+    interval_set_at = time.monotonic() - t0
+    drain(m, args.seconds, seen, t0)
+    return {"steps": steps, "interval_set_at": interval_set_at}
 
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("mode", choices=["telemetry", "climb", "signing", "fuzz"])
+    p.add_argument("mode", choices=["telemetry", "climb", "signing", "fuzz", "connect"])
     p.add_argument("--port", type=int, required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--seconds", type=float, default=10.0)
@@ -157,9 +292,13 @@ def main():
     p.add_argument("--bridge-port", type=int, default=0, help="fuzz: the bridge's UDP port")
     args = p.parse_args()
     m = connect(args.port)
+    # Listening: the test starts the processes once this file exists.
+    with open(args.out + ".ready", "w") as f:
+        f.write("listening\n")
     t0 = time.monotonic()
     seen = []
-    result = {"telemetry": telemetry, "climb": climb, "signing": signing, "fuzz": fuzz}[args.mode](args, m, seen, t0)
+    modes = {"telemetry": telemetry, "climb": climb, "signing": signing, "fuzz": fuzz, "connect": connect_sequence}
+    result = modes[args.mode](args, m, seen, t0)
     result["messages"] = seen
     with open(args.out, "w") as f:
         json.dump(result, f)

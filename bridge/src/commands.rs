@@ -86,6 +86,11 @@ impl SetpointWriter {
         self.state = Some(*state);
     }
 
+    /// The latest plant state observed.
+    pub fn state(&self) -> Option<&PlantState> {
+        self.state.as_ref()
+    }
+
     /// The setpoint in force at `t`: the profile's, or (without one) the state's own attitude,
     /// airspeed and altitude.
     fn setpoint_at(&self, state: &PlantState) -> Setpoint {
@@ -117,7 +122,13 @@ impl SetpointWriter {
         if !self.for_us(c.target_system) || !matches!(c.target_component, 0 | 1) {
             return Outcome::Ignored;
         }
-        let ack = |result| MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command: c.command, result });
+        let ack = |result| {
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command: c.command,
+                result,
+                ..COMMAND_ACK_DATA::default()
+            })
+        };
         let Some(state) = self.state else {
             return Outcome::Ack(ack(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
         };

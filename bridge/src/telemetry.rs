@@ -7,10 +7,12 @@
 //! altitude is above the home point's elevation.
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavMessage, MavModeFlag, MavState, MavSysStatusSensor, MavType, ATTITUDE_DATA,
-    GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, NAMED_VALUE_FLOAT_DATA, SERVO_OUTPUT_RAW_DATA, SYS_STATUS_DATA,
-    VFR_HUD_DATA,
+    GpsFixType, MavAutopilot, MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability, MavState,
+    MavSysStatusSensor, MavType, MavVtolState, ATTITUDE_DATA, AUTOPILOT_VERSION_DATA,
+    EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
+    NAMED_VALUE_FLOAT_DATA, SERVO_OUTPUT_RAW_DATA, SYS_STATUS_DATA, VFR_HUD_DATA,
 };
+use mavlink::MessageData;
 use schemas::config::{BridgeConfig, Home};
 use schemas::wire::{plant_flags, PlantState, MAX_BEAMS};
 
@@ -19,6 +21,102 @@ use crate::geo::latitude_longitude;
 /// Short beam names for NAMED_VALUE_FLOAT (at most 6 characters, the names are 10), in the
 /// plant's sensor order.
 pub const BEAM_NAMES: [&str; MAX_BEAMS] = ["fus", "rwing", "lwing", "rhtail", "lhtail", "vtail"];
+
+/// The streams decimated from the plant's state samples by simulation time, in the order of
+/// `BridgeRates::streams` (whose rates they start at).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StreamKind {
+    /// SYS_STATUS.
+    SysStatus,
+    /// ATTITUDE.
+    Attitude,
+    /// GLOBAL_POSITION_INT.
+    GlobalPositionInt,
+    /// VFR_HUD.
+    VfrHud,
+    /// SERVO_OUTPUT_RAW.
+    ServoOutputRaw,
+    /// NAMED_VALUE_FLOAT (several messages a sample).
+    NamedValueFloat,
+    /// GPS_RAW_INT.
+    GpsRawInt,
+    /// EXTENDED_SYS_STATE.
+    ExtendedSysState,
+    /// HOME_POSITION.
+    HomePosition,
+}
+
+impl StreamKind {
+    /// Every stream, in `BridgeRates::streams` order.
+    pub const ALL: [StreamKind; 9] = [
+        StreamKind::SysStatus,
+        StreamKind::Attitude,
+        StreamKind::GlobalPositionInt,
+        StreamKind::VfrHud,
+        StreamKind::ServoOutputRaw,
+        StreamKind::NamedValueFloat,
+        StreamKind::GpsRawInt,
+        StreamKind::ExtendedSysState,
+        StreamKind::HomePosition,
+    ];
+
+    /// The MAVLink message id the stream sends.
+    pub fn message_id(self) -> u32 {
+        match self {
+            StreamKind::SysStatus => SYS_STATUS_DATA::ID,
+            StreamKind::Attitude => ATTITUDE_DATA::ID,
+            StreamKind::GlobalPositionInt => GLOBAL_POSITION_INT_DATA::ID,
+            StreamKind::VfrHud => VFR_HUD_DATA::ID,
+            StreamKind::ServoOutputRaw => SERVO_OUTPUT_RAW_DATA::ID,
+            StreamKind::NamedValueFloat => NAMED_VALUE_FLOAT_DATA::ID,
+            StreamKind::GpsRawInt => GPS_RAW_INT_DATA::ID,
+            StreamKind::ExtendedSysState => EXTENDED_SYS_STATE_DATA::ID,
+            StreamKind::HomePosition => HOME_POSITION_DATA::ID,
+        }
+    }
+
+    /// The stream that sends message `id`.
+    pub fn of_message(id: u32) -> Option<StreamKind> {
+        Self::ALL.into_iter().find(|k| k.message_id() == id)
+    }
+}
+
+/// What the telemetry messages are made of: the latest state, the flight's status, the
+/// configuration and the control ranges.
+#[derive(Clone, Copy)]
+pub struct Snapshot<'a> {
+    /// The latest state sample (none before the first).
+    pub state: Option<&'a PlantState>,
+    /// The heartbeat's and the system status's view of the flight.
+    pub status: &'a FlightStatus,
+    /// The bridge's configuration (home, stream settings).
+    pub config: &'a BridgeConfig,
+    /// The control ranges (thrust and surfaces), which scale throttle and servos.
+    pub ranges: &'a [[f64; 2]; 4],
+}
+
+impl Snapshot<'_> {
+    /// The one message of stream `kind` (`None` for NAMED_VALUE_FLOAT, which is several, and
+    /// for the state's messages before the first state).
+    pub fn message(&self, kind: StreamKind) -> Option<MavMessage> {
+        let home = &self.config.home;
+        match kind {
+            StreamKind::SysStatus => return Some(sys_status(self.status)),
+            StreamKind::ExtendedSysState => return Some(extended_sys_state(self.status)),
+            StreamKind::HomePosition => return Some(home_position(home)),
+            StreamKind::NamedValueFloat => return None,
+            _ => {}
+        }
+        let s = self.state?;
+        Some(match kind {
+            StreamKind::Attitude => attitude(s),
+            StreamKind::GlobalPositionInt => global_position(s, home),
+            StreamKind::VfrHud => vfr_hud(s, self.ranges),
+            StreamKind::ServoOutputRaw => servo_output(s, self.ranges),
+            _ => gps_raw_int(s, home),
+        })
+    }
+}
 
 /// What the heartbeat and the system status say about the flight.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -29,6 +127,8 @@ pub struct FlightStatus {
     pub flags: u32,
     /// The law of the controller holding authority ([`schemas::config::Law::code`]), if known.
     pub law: Option<u32>,
+    /// A controller holds authority over the plant.
+    pub controlled: bool,
     /// Commands the plant rejected so far (all kinds).
     pub rejected_commands: u64,
     /// FAILSAFE episodes so far.
@@ -55,17 +155,20 @@ impl FlightStatus {
     }
 }
 
-/// HEARTBEAT: a fixed-wing aircraft with a generic autopilot, armed and stabilized under the
-/// custom mode of its control law.
+/// HEARTBEAT: a fixed-wing aircraft with a generic autopilot, armed, stabilized and guided
+/// (its setpoints come from the ground station's commands) while the plant flies. No custom
+/// mode is flagged: ground stations decode a flagged one with a flight stack's mode names
+/// (MAVProxy reads ArduPlane's for a fixed wing), which would misname the control law; the
+/// law in authority is announced in STATUSTEXT instead.
 pub fn heartbeat(status: &FlightStatus) -> MavMessage {
-    let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+    let mut base_mode = MavModeFlag::empty();
     if status.plant_alive {
         base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
             | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
             | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
     }
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: status.law.unwrap_or(0),
+        custom_mode: 0,
         mavtype: MavType::MAV_TYPE_FIXED_WING,
         autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
         base_mode,
@@ -74,29 +177,45 @@ pub fn heartbeat(status: &FlightStatus) -> MavMessage {
     })
 }
 
-/// SYS_STATUS: the simulated sensors and control loops present, their health (the control
-/// loops are unhealthy in FAILSAFE), no battery; `errors_comm` the inbound link's defects,
-/// `drop_rate_comm` their share (c%), `errors_count1` the plant's rejected commands and
-/// `errors_count2` its FAILSAFE episodes (saturating at 65 535).
+/// The plant's measured quantities, as the sensors that would give them: body rates (gyro),
+/// specific force (accelerometer), heading (magnetometer), altitude (static pressure),
+/// airspeed (pitot) and position (GPS). They are the simulation's truth.
+const SENSORS: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_AHRS);
+/// The controller's loops: rates, attitude and altitude.
+const CONTROL_LOOPS: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION)
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL);
+/// The engines and surfaces, and the pre-flight check (the plant started trimmed).
+const PLANT: MavSysStatusSensor = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    .union(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
+
+/// SYS_STATUS. Present: the simulated sensors, the control loops, the engines and surfaces,
+/// the pre-flight check. Enabled and healthy: the sensors, engines and surfaces and the
+/// pre-flight check while the plant flies (a state within 2 s); the control loops while a
+/// controller holds authority outside FAILSAFE (enabled, not healthy, in FAILSAFE). No
+/// battery. `errors_comm` the inbound link's defects, `drop_rate_comm` their share (c%),
+/// `errors_count1` the plant's rejected commands and `errors_count2` its FAILSAFE episodes
+/// (saturating at 65 535).
 pub fn sys_status(status: &FlightStatus) -> MavMessage {
-    let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
-    let control = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
     let failsafe = status.flags & plant_flags::FAILSAFE != 0;
-    let health = if status.plant_alive && !failsafe { sensors | control } else { sensors };
+    let flying = status.plant_alive && status.flags & plant_flags::FINISHED == 0;
+    let none = MavSysStatusSensor::empty();
+    let plant = if flying { SENSORS | PLANT } else { none };
+    let loops_enabled = if flying && (status.controlled || failsafe) { CONTROL_LOOPS } else { none };
+    let loops_healthy = if flying && status.controlled && !failsafe { CONTROL_LOOPS } else { none };
     let saturate = |n: u64| n.min(u64::from(u16::MAX)) as u16;
     let inbound = status.link_errors + status.link_frames;
     let drop_rate = (10_000 * status.link_errors).checked_div(inbound).unwrap_or(0).min(10_000) as u16;
     MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-        onboard_control_sensors_present: sensors | control,
-        onboard_control_sensors_enabled: sensors | control,
-        onboard_control_sensors_health: health,
+        onboard_control_sensors_present: SENSORS | CONTROL_LOOPS | PLANT,
+        onboard_control_sensors_enabled: plant | loops_enabled,
+        onboard_control_sensors_health: plant | loops_healthy,
         load: 0,
         voltage_battery: u16::MAX,
         current_battery: -1,
@@ -107,6 +226,78 @@ pub fn sys_status(status: &FlightStatus) -> MavMessage {
         errors_count3: 0,
         errors_count4: 0,
         battery_remaining: -1,
+        ..SYS_STATUS_DATA::default()
+    })
+}
+
+/// EXTENDED_SYS_STATE: in the air while the plant flies (a fixed wing: no VTOL state).
+pub fn extended_sys_state(status: &FlightStatus) -> MavMessage {
+    let flying = status.plant_alive && status.flags & plant_flags::FINISHED == 0;
+    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: if flying {
+            MavLandedState::MAV_LANDED_STATE_IN_AIR
+        } else {
+            MavLandedState::MAV_LANDED_STATE_UNDEFINED
+        },
+    })
+}
+
+/// HOME_POSITION: the NED origin `home` (its latitude, longitude and height above mean sea
+/// level; in the local NED frame at sea level, home is at Z = −height), facing north.
+pub fn home_position(home: &Home) -> MavMessage {
+    MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+        latitude: (home.latitude_deg * 1e7).round() as i32,
+        longitude: (home.longitude_deg * 1e7).round() as i32,
+        altitude: (home.altitude_m * 1000.0).round() as i32,
+        z: -home.altitude_m as f32,
+        q: [1.0, 0.0, 0.0, 0.0],
+        ..HOME_POSITION_DATA::default()
+    })
+}
+
+/// GPS_RAW_INT: a 3-D fix at the true position (latitude and longitude about `home`, altitude
+/// above mean sea level), ground speed and course over ground from the true velocity; the
+/// dilutions of precision of an ideal constellation (1.0), the satellite count unknown.
+pub fn gps_raw_int(s: &PlantState, home: &Home) -> MavMessage {
+    let [north, east, _] = s.position_ned_m;
+    let (lat, lon) = latitude_longitude(home, north, east);
+    let [vn, ve, _] = velocity_ned(s);
+    let ground_speed = vn.hypot(ve);
+    let course = ve.atan2(vn).to_degrees().rem_euclid(360.0);
+    MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+        time_usec: (s.header.sim_time_s * 1e6).round().max(0.0) as u64,
+        fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+        lat: (lat * 1e7).round() as i32,
+        lon: (lon * 1e7).round() as i32,
+        alt: (s.altitude_m * 1000.0).round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32,
+        eph: 100,
+        epv: 100,
+        vel: (ground_speed * 100.0).round().clamp(0.0, f64::from(u16::MAX - 1)) as u16,
+        cog: ((course * 100.0).round() as u16) % 36_000,
+        satellites_visible: u8::MAX,
+        ..GPS_RAW_INT_DATA::default()
+    })
+}
+
+/// What the bridge can do, as AUTOPILOT_VERSION says: MAVLink 2, COMMAND_INT and
+/// SET_ATTITUDE_TARGET.
+pub const CAPABILITIES: MavProtocolCapability = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+    .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET);
+
+/// AUTOPILOT_VERSION: [`CAPABILITIES`], and the bridge's version as the flight software's
+/// (major, minor, patch, release type "official" in the four bytes, as MAVLink encodes it).
+pub fn autopilot_version() -> MavMessage {
+    let part = |s: &str| s.parse::<u32>().unwrap_or(0) & 0xff;
+    let version = (part(env!("CARGO_PKG_VERSION_MAJOR")) << 24)
+        | (part(env!("CARGO_PKG_VERSION_MINOR")) << 16)
+        | (part(env!("CARGO_PKG_VERSION_PATCH")) << 8)
+        | 0xff;
+    MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+        capabilities: CAPABILITIES,
+        flight_sw_version: version,
+        ..AUTOPILOT_VERSION_DATA::default()
     })
 }
 
@@ -252,5 +443,18 @@ mod tests {
         s.euler_rad = [std::f64::consts::FRAC_PI_2, 0.0, 0.0];
         let v = velocity_ned(&s);
         assert!((v[0] - 200.0).abs() < 1e-9 && (v[1] + 10.0).abs() < 1e-9 && v[2].abs() < 1e-9, "{v:?}");
+    }
+
+    #[test]
+    fn the_streams_are_in_the_order_and_of_the_names_of_the_configured_rates() {
+        use mavlink::Message;
+        let rates = schemas::config::BridgeRates::default().streams();
+        assert_eq!(rates.len(), StreamKind::ALL.len());
+        for (k, kind) in StreamKind::ALL.into_iter().enumerate() {
+            assert_eq!(kind as usize, k);
+            let name = MavMessage::default_message_from_id(kind.message_id()).unwrap().message_name();
+            assert_eq!(rates[k].0, format!("{}_hz", name.to_lowercase()));
+            assert_eq!(StreamKind::of_message(kind.message_id()), Some(kind));
+        }
     }
 }

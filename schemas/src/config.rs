@@ -388,6 +388,12 @@ pub struct BridgeRates {
     /// NAMED_VALUE_FLOAT: tip deflections, root bending moments, modal amplitudes (each name
     /// at this rate).
     pub named_value_float_hz: f64,
+    /// GPS_RAW_INT.
+    pub gps_raw_int_hz: f64,
+    /// EXTENDED_SYS_STATE.
+    pub extended_sys_state_hz: f64,
+    /// HOME_POSITION.
+    pub home_position_hz: f64,
 }
 
 impl Default for BridgeRates {
@@ -400,13 +406,16 @@ impl Default for BridgeRates {
             vfr_hud_hz: 10.0,
             servo_output_raw_hz: 10.0,
             named_value_float_hz: 10.0,
+            gps_raw_int_hz: 5.0,
+            extended_sys_state_hz: 1.0,
+            home_position_hz: 0.5,
         }
     }
 }
 
 impl BridgeRates {
     /// (field, rate) of the streams decimated from the plant's samples.
-    pub fn streams(&self) -> [(&'static str, f64); 6] {
+    pub fn streams(&self) -> [(&'static str, f64); 9] {
         [
             ("sys_status_hz", self.sys_status_hz),
             ("attitude_hz", self.attitude_hz),
@@ -414,6 +423,9 @@ impl BridgeRates {
             ("vfr_hud_hz", self.vfr_hud_hz),
             ("servo_output_raw_hz", self.servo_output_raw_hz),
             ("named_value_float_hz", self.named_value_float_hz),
+            ("gps_raw_int_hz", self.gps_raw_int_hz),
+            ("extended_sys_state_hz", self.extended_sys_state_hz),
+            ("home_position_hz", self.home_position_hz),
         ]
     }
 }

@@ -405,8 +405,11 @@ pub struct BridgeSummary {
     pub defects: BTreeMap<String, u64>,
     /// Refused frames.
     pub defects_total: u64,
-    /// Commands acknowledged, by command and result.
+    /// Commands acknowledged, by result.
     pub acks: BTreeMap<String, u64>,
+    /// Messages sent in answer to requests (MAV_CMD_REQUEST_MESSAGE and the like, the mission
+    /// protocol), by message name.
+    pub answered: BTreeMap<String, u64>,
     /// Frames refused, by reason.
     pub refused: BTreeMap<String, u64>,
     /// Reference profiles published.
