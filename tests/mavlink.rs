@@ -11,7 +11,10 @@
 //!   keeps serving;
 //! - a ground station's connect requests (QGroundControl's sequence, the legacy requests,
 //!   message intervals, COMMAND_INT, a command no dialect knows) are each answered once, at
-//!   once, and what the answers and the new streams say is true of the flight.
+//!   once, and what the answers and the new streams say is true of the flight;
+//! - the parameter protocol: the list, reads, sets taken and refused; a set of the adaptive
+//!   Γ reaches the running controller, the FAILSAFE timeout the plant, a setpoint limit and
+//!   a telemetry rate the bridge.
 
 use std::collections::HashMap;
 use std::net::UdpSocket;
@@ -21,9 +24,9 @@ use std::time::Duration;
 
 use system_tests::{exclusive, json, number, prefix, scenario, scratch_dir, Proc};
 
-/// The client script beside this file.
-fn client_script() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("mavlink_client.py")
+/// A client script beside this file: `mavlink_client.py` (pymavlink) or `mavsdk_client.py`.
+fn client_script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(name)
 }
 
 /// A free UDP port on loopback for the client to listen on.
@@ -60,6 +63,18 @@ struct Run {
 }
 
 fn fly_with_client(test: &str, text: &str, mode: &str, client_args: &[&str], bridge_args: &[&str]) -> Run {
+    fly_with(test, text, mode, "mavlink_client.py", client_args, bridge_args)
+}
+
+/// A flight with the bridge and the client script `script` given `client_args`.
+fn fly_with(
+    test: &str,
+    text: &str,
+    mode: &str,
+    script: &str,
+    client_args: &[&str],
+    bridge_args: &[&str],
+) -> Run {
     let dir = scratch_dir(test);
     let path = scenario(&dir, "scenario.toml", text);
     let p = prefix(test);
@@ -67,7 +82,7 @@ fn fly_with_client(test: &str, text: &str, mode: &str, client_args: &[&str], bri
     let gcs = format!("127.0.0.1:{port}");
     let out = dir.join("client.json");
     let mut client = Command::new("python3")
-        .arg(client_script())
+        .arg(client_script(script))
         .args(client_args)
         .args(["--port", &port.to_string(), "--out", out.to_str().unwrap()])
         .spawn()
@@ -277,6 +292,11 @@ fn noise_and_truncated_frames_are_counted_and_the_bridge_keeps_serving() {
     assert!(number(b, &["datagrams"]) >= number(sent, &["random"]) * 0.9);
 }
 
+/// A flight of `duration` s under the OCM law (whose adaptive parameters can be set).
+fn ocm_flight(duration: f64) -> String {
+    flight(duration, "").replace("law = \"baseline\"", "law = \"ocm\"")
+}
+
 /// MAV_RESULT values.
 const ACCEPTED: f64 = 0.0;
 const DENIED: f64 = 2.0;
@@ -324,8 +344,9 @@ fn a_ground_stations_connect_requests_are_all_answered_at_once() {
     // What the answers say.
     let version = &step("autopilot_version")["reply_message"];
     let capabilities = number(version, &["capabilities"]) as u64;
-    // MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET; no mission or parameter protocol claimed.
-    assert_eq!(capabilities, 8192 | 8 | 64, "capabilities {capabilities:#x}");
+    // MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET, parameters cast to floats; no mission
+    // protocol claimed.
+    assert_eq!(capabilities, 8192 | 8 | 64 | 131_072, "capabilities {capabilities:#x}");
     let home = &step("home_position")["reply_message"];
     assert_eq!((number(home, &["latitude"]), number(home, &["longitude"])), (379_402_000.0, -754_664_000.0));
     let gps = &step("gps_raw_int")["reply_message"];
@@ -362,4 +383,123 @@ fn a_ground_stations_connect_requests_are_all_answered_at_once() {
     let texts: Vec<&str> = messages(&run.client, "STATUSTEXT").filter_map(|m| m["text"].as_str()).collect();
     assert!(texts.iter().any(|t| t.contains("(baseline) holds authority")), "{texts:?}");
     assert!(number(&run.bridge, &["answered", "AUTOPILOT_VERSION"]) >= 2.0);
+}
+
+#[test]
+fn parameters_are_listed_read_and_set_live_in_the_controller_plant_and_bridge() {
+    let _one_at_a_time = exclusive();
+    let run = fly_with_client("params", &ocm_flight(16.0), "realtime", &["params", "--seconds", "4"], &[]);
+    let c = &run.client;
+    // The whole list: every index once, one count.
+    let list = c["list"].as_array().expect("list");
+    let count = number(&list[0], &["param_count"]);
+    println!("PARAM_REQUEST_LIST: {} values in {:.1} ms", list.len(), number(c, &["list_s"]) * 1e3);
+    assert_eq!(list.len() as f64, count);
+    for (k, p) in list.iter().enumerate() {
+        assert_eq!((number(p, &["param_index"]), number(p, &["param_count"])), (k as f64, count), "{p}");
+    }
+    let named = |p: &serde_json::Value| p["param_id"].as_str().unwrap_or("").to_string();
+    assert_eq!(named(&list[0]), "ADAPT_GAMMA");
+    assert_eq!(number(&list[0], &["param_value"]), 0.25);
+    // Reads by name and index; an unknown name is a PARAM_ERROR.
+    assert_eq!(named(&c["read_name"]["reply"]), "ADAPT_GAMMA");
+    assert_eq!(named(&c["read_index"]["reply"]), "SR_HEARTBEAT");
+    assert_eq!(number(&c["read_unknown"]["reply"], &["error"]), 1.0, "{}", c["read_unknown"]);
+    // Sets: echoed with the value in force.
+    let sets = &c["sets"];
+    let echo = |key: &str| number(&sets[key]["reply"], &["param_value"]);
+    for key in ["gamma", "gamma_refused", "fs_timeout", "attitude_rate", "altitude_max"] {
+        let seconds = number(&sets[key], &["seconds"]);
+        println!("PARAM_SET {key}: echo {} in {:.1} ms", echo(key), seconds * 1e3);
+        assert!(seconds < 0.5, "{key}: {seconds} s");
+    }
+    assert_eq!((echo("gamma"), echo("gamma_refused")), (0.5, 0.5));
+    assert!((echo("fs_timeout") - 0.05).abs() < 1e-7);
+    assert_eq!(number(&sets["unknown"]["reply"], &["error"]), 1.0);
+    // The climb above the new altitude limit is refused.
+    let acks: Vec<&serde_json::Value> = c["acks"].as_array().expect("acks").iter().collect();
+    assert!(acks.iter().any(|a| a[0] == 186 && a[1] == 2), "the climb was not DENIED: {acks:?}");
+    // The running controller took Γ, the plant the FAILSAFE timeout, each at its set's
+    // simulated time; the bridge logged every set.
+    let controller = json(&run.dir.join("controller_summary.json"));
+    let changes = &controller["parameter_changes"];
+    println!("controller: {changes}, adaptive at the end {}", controller["adaptive"]);
+    assert_eq!(changes[0]["name"], "ADAPT_GAMMA");
+    assert_eq!(number(&changes[0], &["value"]), 0.5);
+    assert_eq!(controller["adaptive"][0].as_f64(), Some(0.5), "{}", controller["adaptive"]);
+    let plant = json(&run.dir.join("plant_summary.json"));
+    println!("plant: {}", plant["parameter_changes"]);
+    assert_eq!(plant["parameter_changes"][0]["name"], "FS_TIMEOUT");
+    let bridge_sets = run.bridge["parameter_sets"].as_array().expect("parameter_sets");
+    assert_eq!(bridge_sets.len(), 5, "{bridge_sets:?}");
+    assert!(bridge_sets[1]["refused"].as_str().is_some_and(|r| r.contains("ADAPT_GAMMA")));
+    let set_time = number(&bridge_sets[0], &["sim_time_s"]);
+    let applied = number(&changes[0], &["sim_time_s"]);
+    println!("ADAPT_GAMMA set at t = {set_time:.3} s, applied by the controller at t = {applied:.3} s");
+    assert!(applied >= set_time && applied - set_time < 0.5, "applied at {applied} s, set at {set_time} s");
+    // ATTITUDE at the 5 Hz set.
+    let after = number(&sets["attitude_rate"], &["wall"]) + 0.5;
+    let stamps: Vec<f64> = messages(c, "ATTITUDE")
+        .filter(|m| number(m, &["_wall"]) > after)
+        .map(|m| number(m, &["time_boot_ms"]) / 1000.0)
+        .collect();
+    let rate = (stamps.len() - 1) as f64 / (stamps.last().unwrap() - stamps[0]);
+    println!("ATTITUDE after SR_ATTITUDE = 5: {rate:.2} Hz");
+    assert!((rate - 5.0).abs() < 0.3, "ATTITUDE at {rate} Hz");
+}
+
+#[test]
+fn mavsdk_discovers_the_vehicle_sees_it_healthy_and_sets_a_parameter() {
+    let _one_at_a_time = exclusive();
+    let run = fly_with("mavsdk", &ocm_flight(20.0), "realtime", "mavsdk_client.py", &[], &[]);
+    let c = &run.client;
+    println!("MAVSDK: {c}");
+    assert!(c["error"].is_null(), "{}", c["error"]);
+    assert_eq!(number(c, &["system_id"]), 1.0);
+    // Position and home about NASA Wallops, at the trim altitude.
+    let at = |key: &str, k: usize| c[key][k].as_f64().unwrap_or_else(|| panic!("no {key}[{k}] in {c}"));
+    let (lat, lon, alt) = (at("position", 0), at("position", 1), at("position", 2));
+    assert!(
+        (lat - 37.94).abs() < 0.1 && (lon + 75.47).abs() < 0.1 && (alt - 9144.0).abs() < 50.0,
+        "{}",
+        c["position"]
+    );
+    assert!((at("home", 0) - 37.9402).abs() < 1e-6);
+    assert!(at("attitude_deg", 1).abs() < 10.0);
+    let health = c["health"].as_object().expect("health");
+    let unhealthy: Vec<&String> =
+        health.iter().filter(|(_, v)| v != &&serde_json::Value::Bool(true)).map(|(k, _)| k).collect();
+    println!("MAVSDK health after {:.2} s: {health:?}", number(c, &["health_s"]));
+    assert!(!health.is_empty() && unhealthy.is_empty(), "not healthy: {unhealthy:?}");
+    assert_eq!(number(c, &["gamma"]), 0.25);
+    assert!((number(c, &["gamma_after"]) - 0.4).abs() < 1e-6);
+    let controller = json(&run.dir.join("controller_summary.json"));
+    assert_eq!(
+        controller["parameter_changes"][0]["name"], "ADAPT_GAMMA",
+        "{}",
+        controller["parameter_changes"]
+    );
+}
+
+#[test]
+fn mavproxy_lists_every_parameter_and_sets_the_running_controllers_gamma() {
+    let _one_at_a_time = exclusive();
+    let run = fly_with("mavproxy", &ocm_flight(25.0), "realtime", "mavproxy_client.py", &[], &[]);
+    let c = &run.client;
+    println!("MAVProxy: {c}");
+    assert!(c["error"].is_null(), "{}", c["error"]);
+    let table = schemas::parameters::TABLE;
+    assert_eq!(number(c, &["received"]), table.len() as f64);
+    let shown: Vec<&str> = c["shown"].as_array().expect("shown").iter().filter_map(|v| v.as_str()).collect();
+    for p in table {
+        assert!(shown.contains(&p.name), "param show lacks {}: {shown:?}", p.name);
+    }
+    assert!((number(c, &["gamma_after"]) - 0.6).abs() < 1e-6);
+    let controller = json(&run.dir.join("controller_summary.json"));
+    let change = &controller["parameter_changes"][0];
+    assert_eq!(
+        (change["name"].as_str(), change["value"].as_f64()),
+        (Some("ADAPT_GAMMA"), Some(0.6f32 as f64))
+    );
+    assert_eq!(controller["adaptive"][0].as_f64(), Some(0.6f32 as f64));
 }

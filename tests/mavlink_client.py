@@ -12,6 +12,8 @@ Modes:
   signing    unsigned, wrongly signed and correctly signed change-speed commands (--key)
   fuzz       random datagrams, truncated and corrupted frames to --bridge-port, then one valid
              command
+  params     the parameter protocol: the whole list, reads by name and index, sets taken,
+             refused and unknown, a setpoint limit that then refuses a climb, a telemetry rate
   connect    QGroundControl's connect requests in its order (AUTOPILOT_VERSION, AVAILABLE_MODES,
              COMPONENT_METADATA, the mission list), the legacy requests, message intervals, a
              COMMAND_INT and a command id no dialect knows, each sent once and timed to its
@@ -281,9 +283,63 @@ def connect_sequence(args, m, seen, t0):
     return {"steps": steps, "interval_set_at": interval_set_at}
 
 
+def param_values(new):
+    return [d for d in new if d["mavpackettype"] == "PARAM_VALUE"]
+
+
+def parameters(args, m, seen, t0):
+    hb = wait_type(m, "HEARTBEAT", 20, seen, t0)
+    if hb is None:
+        return {"error": "no heartbeat"}
+    system = hb.get_srcSystem()
+    gp = wait_type(m, "GLOBAL_POSITION_INT", 20, seen, t0, lambda g: g.time_boot_ms >= 1000)
+    out = {}
+    listed = {}
+
+    def complete(new):
+        for d in param_values(new):
+            listed[d["param_index"]] = d
+        counts = {d["param_count"] for d in listed.values()}
+        return len(counts) == 1 and len(listed) == counts.pop()
+
+    out["list_s"] = exchange(m, lambda: m.mav.param_request_list_send(system, 1), complete, 5.0, seen, t0)
+    out["list"] = [listed[k] for k in sorted(listed)]
+
+    def one(send, kind="PARAM_VALUE"):
+        got = []
+
+        def answered(new):
+            got.extend(d for d in new if d["mavpackettype"] == kind)
+            return bool(got)
+
+        seconds = exchange(m, send, answered, 1.0, seen, t0)
+        return {"seconds": seconds, "reply": got[0] if got else None}
+
+    out["read_name"] = one(lambda: m.mav.param_request_read_send(system, 1, b"ADAPT_GAMMA", -1))
+    out["read_index"] = one(lambda: m.mav.param_request_read_send(system, 1, b"", 13))
+    out["read_unknown"] = one(lambda: m.mav.param_request_read_send(system, 1, b"NO_SUCH", -1), "PARAM_ERROR")
+    sets = {}
+    for key, name, value in [
+        ("gamma", b"ADAPT_GAMMA", 0.5),
+        ("gamma_refused", b"ADAPT_GAMMA", -1.0),
+        ("fs_timeout", b"FS_TIMEOUT", 0.05),
+        ("attitude_rate", b"SR_ATTITUDE", 5.0),
+        ("altitude_max", b"SP_ALT_MAX", gp.alt / 1000.0 + 50.0),
+    ]:
+        sets[key] = one(lambda: m.mav.param_set_send(system, 1, name, value, 9))
+        sets[key]["wall"] = time.monotonic() - t0
+    sets["unknown"] = one(lambda: m.mav.param_set_send(system, 1, b"NO_SUCH", 1.0, 9), "PARAM_ERROR")
+    out["sets"] = sets
+    # Above the new altitude limit: a climb is refused.
+    command_long(m, system, MAV_CMD_DO_CHANGE_ALTITUDE, [gp.alt / 1000.0 + 100.0, 0.0])
+    drain(m, args.seconds, seen, t0)
+    out["acks"] = acks(seen)
+    return out
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("mode", choices=["telemetry", "climb", "signing", "fuzz", "connect"])
+    p.add_argument("mode", choices=["telemetry", "climb", "signing", "fuzz", "connect", "params"])
     p.add_argument("--port", type=int, required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--seconds", type=float, default=10.0)
@@ -297,7 +353,14 @@ def main():
         f.write("listening\n")
     t0 = time.monotonic()
     seen = []
-    modes = {"telemetry": telemetry, "climb": climb, "signing": signing, "fuzz": fuzz, "connect": connect_sequence}
+    modes = {
+        "telemetry": telemetry,
+        "climb": climb,
+        "signing": signing,
+        "fuzz": fuzz,
+        "connect": connect_sequence,
+        "params": parameters,
+    }
     result = modes[args.mode](args, m, seen, t0)
     result["messages"] = seen
     with open(args.out, "w") as f:

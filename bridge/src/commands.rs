@@ -59,6 +59,9 @@ pub struct SetpointWriter {
     sequence: u64,
     /// The pitch setpoint the sticks offset, and the simulation time of the last stick input.
     manual: Option<(f64, f64)>,
+    /// The ground station's setpoint limits (θ, φ, airspeed, altitude), within
+    /// [`schemas::check::SETPOINT_LIMITS`].
+    limits: [(f64, f64); 4],
 }
 
 impl SetpointWriter {
@@ -71,7 +74,19 @@ impl SetpointWriter {
             state: None,
             sequence: 0,
             manual: None,
+            limits: schemas::check::SETPOINT_LIMITS.map(|(_, low, high)| (low, high)),
         }
+    }
+
+    /// Narrows the commands taken to `limits` (the SP_* parameters).
+    pub fn set_limits(&mut self, limits: [(f64, f64); 4]) {
+        self.limits = limits;
+    }
+
+    /// Whether the commanded point `p` is within the ground station's setpoint limits.
+    fn within_limits(&self, p: &SetpointPoint) -> bool {
+        let values = [p.theta_rad, p.phi_rad, p.airspeed_m_s, p.altitude_m];
+        values.iter().zip(&self.limits).all(|(v, (low, high))| (low..=high).contains(&v))
     }
 
     /// A profile seen on the reference service: kept when it is the latest sent.
@@ -237,8 +252,9 @@ impl SetpointWriter {
         }
     }
 
-    /// The profile [current at t, points…], if every point is within the setpoint limits;
-    /// it becomes the profile in force.
+    /// The profile [current at t, points…], if every commanded point is within the ground
+    /// station's setpoint limits and the profile passes its check; it becomes the profile in
+    /// force.
     fn publish(
         &mut self,
         t: f64,
@@ -248,6 +264,9 @@ impl SetpointWriter {
     ) -> Option<ReferenceProfile> {
         let mut profile =
             ReferenceProfile { n_points: 1 + points.len() as u32, ..ReferenceProfile::default() };
+        if !points.iter().all(|p| self.within_limits(p)) {
+            return None;
+        }
         profile.points[0] = point(t, 0.0, current);
         profile.points[1..=points.len()].copy_from_slice(points);
         self.sequence += 1;

@@ -10,5 +10,6 @@
 pub mod commands;
 pub mod frames;
 pub mod geo;
+pub mod parameters;
 pub mod process;
 pub mod telemetry;

@@ -34,6 +34,7 @@ use crate::commands::{Outcome, SetpointWriter};
 use crate::frames::{
     encode, encode_unknown_command_ack, Defects, FrameReader, Inbound, RawCommand, Received, Sender,
 };
+use crate::parameters::{lookup, no_such_parameter, Store};
 use crate::telemetry::{self, FlightStatus, Snapshot, StreamKind};
 
 /// How long to sleep per loop (the state subscriber's buffer holds 4 samples: 4 ms at 1 kHz).
@@ -89,8 +90,9 @@ pub fn main() -> ExitCode {
     gtm_runtime::process_main::<BridgeArgs, _>("gtm-bridge", run)
 }
 
-/// The configuration in force: the scenario's `[bridge]` with the command line's overrides.
-pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]), BridgeError> {
+/// The configuration in force (the scenario's `[bridge]` with the command line's overrides),
+/// the control ranges, and the live parameters' starting values.
+pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4], StartValues), BridgeError> {
     let scenario = match &args.common.scenario {
         Some(path) => ProcessSections::from_file(path).map_err(BridgeError::Setup)?,
         None => ProcessSections::default(),
@@ -111,12 +113,16 @@ pub fn configuration(args: &BridgeArgs) -> Result<(BridgeConfig, [[f64; 2]; 4]),
         config.signing_key = Some(text.trim().to_string());
     }
     config.validate().map_err(|e| BridgeError::Setup(format!("bridge configuration: {e}")))?;
-    Ok((config, scenario.plant.command_limits().ranges()))
+    let values = schemas::parameters::initial_values(&ProcessSections { bridge: config.clone(), ..scenario });
+    Ok((config, scenario.plant.command_limits().ranges(), values))
 }
+
+/// The live parameters' values at the start.
+pub type StartValues = [f64; schemas::parameters::TABLE.len()];
 
 /// Runs the bridge until SIGINT or SIGTERM.
 pub fn run(args: &BridgeArgs) -> Result<(), BridgeError> {
-    let (config, ranges) = configuration(args)?;
+    let (config, ranges, values) = configuration(args)?;
     let key = config
         .signing_key
         .as_deref()
@@ -138,7 +144,7 @@ pub fn run(args: &BridgeArgs) -> Result<(), BridgeError> {
             args.common.prefix
         );
     }
-    let mut bridge = Bridge::new(&args.common.prefix, config, ranges, key, socket, gcs)?;
+    let mut bridge = Bridge::new(&args.common.prefix, config, ranges, values, key, socket, gcs)?;
     bridge.fly()?;
     if let Some(dir) = &args.common.out {
         gtm_runtime::write_json(&dir.join("bridge_summary.json"), &bridge.summary(local))
@@ -156,6 +162,15 @@ struct Stream {
 }
 
 impl Stream {
+    /// A new rate, from the next sample on (which is due at once: the count of samples
+    /// sent restarts with the rate).
+    fn set_rate(&mut self, rate_hz: f64) {
+        if rate_hz != self.rate_hz {
+            self.rate_hz = rate_hz;
+            self.next = 0;
+        }
+    }
+
     /// Whether a sample at `t` is due (and if so, marks it sent).
     fn due(&mut self, t: f64) -> bool {
         if self.rate_hz <= 0.0 {
@@ -199,6 +214,9 @@ struct Bridge {
     controller_status: services::Receiver<schemas::wire::ControllerStatus>,
     reference_in: services::Receiver<schemas::wire::ReferenceProfile>,
     reference_out: services::Sender<schemas::wire::ReferenceProfile>,
+    parameters_out: services::Sender<schemas::wire::ParameterTable>,
+    /// The live parameters.
+    parameters: Store,
     /// The decimated streams, by [`StreamKind`].
     streams: [Stream; StreamKind::ALL.len()],
     heartbeat_hz: f64,
@@ -224,6 +242,7 @@ impl Bridge {
         prefix: &str,
         config: BridgeConfig,
         ranges: [[f64; 2]; 4],
+        values: StartValues,
         key: Option<[u8; 32]>,
         socket: UdpSocket,
         gcs: SocketAddr,
@@ -239,6 +258,8 @@ impl Bridge {
             controller_status: services::controller_status_receiver(&node)?,
             reference_in: services::reference_receiver(&node)?,
             reference_out: services::reference_sender(&node)?,
+            parameters_out: services::parameters_sender(&node)?,
+            parameters: Store::new(values),
             config,
             ranges,
             socket,
@@ -492,6 +513,29 @@ impl Bridge {
                 let ack = mission_ack(requester, c.mission_type, MavMissionResult::MAV_MISSION_UNSUPPORTED);
                 (None, MavResult::MAV_RESULT_ACCEPTED, reply(ack))
             }
+            MavMessage::PARAM_REQUEST_LIST(r) if self.for_us(r.target_system, r.target_component) => {
+                let all = (0..schemas::parameters::TABLE.len()).map(|k| self.parameters.param_value(k));
+                (None, MavResult::MAV_RESULT_ACCEPTED, all.collect())
+            }
+            MavMessage::PARAM_REQUEST_READ(r) if self.for_us(r.target_system, r.target_component) => {
+                let name = r.param_id.to_str().unwrap_or("");
+                let reply = match lookup(r.param_index, name) {
+                    Some(k) => self.parameters.param_value(k),
+                    None => no_such_parameter(r.param_index, name, requester),
+                };
+                (None, MavResult::MAV_RESULT_ACCEPTED, vec![reply])
+            }
+            MavMessage::PARAM_SET(p) if self.for_us(p.target_system, p.target_component) => {
+                let name = p.param_id.to_str().unwrap_or("").to_string();
+                let reply = match lookup(-1, &name) {
+                    Some(k) => {
+                        self.set_parameter(k, f64::from(p.param_value));
+                        self.parameters.param_value(k)
+                    }
+                    None => no_such_parameter(-1, &name, requester),
+                };
+                (None, MavResult::MAV_RESULT_ACCEPTED, vec![reply])
+            }
             MavMessage::MISSION_CLEAR_ALL(c) if self.for_us(c.target_system, c.target_component) => {
                 let ack = mission_ack(requester, c.mission_type, MavMissionResult::MAV_MISSION_ACCEPTED);
                 (None, MavResult::MAV_RESULT_ACCEPTED, reply(ack))
@@ -507,6 +551,44 @@ impl Bridge {
             self.send(m, to);
         }
         true
+    }
+
+    /// A ground station's set of parameter `k`: the bridge applies its own, the table goes to
+    /// the plant and the controllers; a refusal is told in STATUSTEXT (the PARAM_VALUE that
+    /// answers it carries the value in force).
+    fn set_parameter(&mut self, k: usize, value: f64) {
+        let t = self.writer.state().map_or(0.0, |s| s.header.sim_time_s);
+        if let Err(reason) = self.parameters.set(k, value, t) {
+            let text = format!("refused {reason}");
+            let text = &text[..text.len().min(50)];
+            let severity = MavSeverity::MAV_SEVERITY_WARNING;
+            let message =
+                MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: text.into(), ..Default::default() });
+            self.send(&message, self.gcs);
+            return;
+        }
+        self.apply_own_parameters();
+        let table = self.parameters.table(t, monotonic_ns());
+        if self.parameters_out.send(&table).is_err() {
+            self.counters.send_errors += 1;
+        }
+    }
+
+    /// The bridge's own parameters in force: the setpoint limits and the telemetry rates.
+    fn apply_own_parameters(&mut self) {
+        use schemas::parameters::{SP_THETA_MIN, SR_HEARTBEAT, SR_STREAMS};
+        let v = |k: usize| self.parameters.value(k);
+        let k = SP_THETA_MIN;
+        self.writer.set_limits([
+            (v(k), v(k + 1)),
+            (-v(k + 2), v(k + 2)),
+            (v(k + 3), v(k + 4)),
+            (v(k + 5), v(k + 6)),
+        ]);
+        self.heartbeat_hz = v(SR_HEARTBEAT);
+        for (j, stream) in self.streams.iter_mut().enumerate() {
+            stream.set_rate(self.parameters.value(SR_STREAMS + j));
+        }
     }
 
     /// The answer to a request command: the messages to send after an ACCEPTED
@@ -573,9 +655,16 @@ impl Bridge {
             i if i.is_finite() && i > 0.0 && 1e6 / f64::from(i) <= limit => 1e6 / f64::from(i),
             _ => return Err(MavResult::MAV_RESULT_DENIED),
         };
+        use schemas::parameters::{SR_HEARTBEAT, SR_STREAMS};
         match kind {
-            Some(k) if !heartbeat => self.streams[k as usize].rate_hz = rate,
-            _ => self.heartbeat_hz = rate,
+            Some(k) if !heartbeat => {
+                self.streams[k as usize].set_rate(rate);
+                self.parameters.follow(SR_STREAMS + k as usize, rate);
+            }
+            _ => {
+                self.heartbeat_hz = rate;
+                self.parameters.follow(SR_HEARTBEAT, rate);
+            }
         }
         Ok(())
     }
@@ -666,6 +755,7 @@ impl Bridge {
             answered: named(&c.answered),
             refused: named(&c.refused),
             profiles_published: c.profiles,
+            parameter_sets: self.parameters.log().to_vec(),
             cpu: schemas::timing::cpu_usage().share(self.started.elapsed().as_secs_f64()),
         }
     }

@@ -280,11 +280,12 @@ pub fn gps_raw_int(s: &PlantState, home: &Home) -> MavMessage {
     })
 }
 
-/// What the bridge can do, as AUTOPILOT_VERSION says: MAVLink 2, COMMAND_INT and
-/// SET_ATTITUDE_TARGET.
+/// What the bridge can do, as AUTOPILOT_VERSION says: MAVLink 2, COMMAND_INT,
+/// SET_ATTITUDE_TARGET, and the parameter protocol with whole numbers cast to floats.
 pub const CAPABILITIES: MavProtocolCapability = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
     .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
-    .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET);
+    .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+    .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST);
 
 /// AUTOPILOT_VERSION: [`CAPABILITIES`], and the bridge's version as the flight software's
 /// (major, minor, patch, release type "official" in the four bytes, as MAVLink encodes it).

@@ -270,6 +270,16 @@ impl AdaptiveDesign {
         })
     }
 
+    /// Takes `config`'s rate, modification, bound and filter corner in flight (Θ and the
+    /// filter states are kept): ν = 0 for [`Law::Mrac`] as at design.
+    pub fn retune(&mut self, config: &AdaptiveConfig, law: Law) -> Result<(), DesignError> {
+        config.validate().map_err(|e| DesignError::Model { reason: format!("adaptive law: {e}") })?;
+        self.config = *config;
+        self.nu = if law == Law::Mrac { 0.0 } else { config.nu };
+        self.filter_pole = (-2.0 * std::f64::consts::PI * config.filter_hz * self.dt_s).exp();
+        Ok(())
+    }
+
     /// The regressor Φ of the design state `x`, the reference `x_ref` and the baseline's
     /// command `u_bl` (unfiltered).
     fn regressor(
@@ -503,6 +513,21 @@ impl FlightLaw {
     /// units; zero for the baseline law.
     pub fn adaptive_command(&self) -> [f64; INPUTS] {
         self.adaptive_command.into()
+    }
+
+    /// The adaptive law's settings in force ([`AdaptiveConfig`] as given: ν is 0 in use for
+    /// [`Law::Mrac`]); `None` for the baseline.
+    pub fn adaptive_config(&self) -> Option<AdaptiveConfig> {
+        self.adaptation.as_ref().map(|a| a.design.config)
+    }
+
+    /// Takes new adaptive settings in flight ([`AdaptiveDesign::retune`]); the baseline has
+    /// none to take (Ok, nothing changes).
+    pub fn retune(&mut self, config: &AdaptiveConfig) -> Result<(), DesignError> {
+        match &mut self.adaptation {
+            Some(a) => a.design.retune(config, self.law),
+            None => Ok(()),
+        }
     }
 
     /// ‖Θ‖ (Frobenius, scaled units); 0 for the baseline law.

@@ -24,11 +24,13 @@ use clap::Parser;
 use gtm_runtime::Latency;
 use plant::dynamics::Controls;
 use plant::sim::scenario::{load_flight, Scenario};
-use schemas::config::Law;
+use schemas::config::{AdaptiveConfig, Law};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
-use schemas::summary::{self, AgeUs, ControllerSummary, Tracking};
-use schemas::wire::{controller_state, plant_flags, Command, ControllerStatus, PlantState, ReferenceProfile};
+use schemas::summary::{self, AgeUs, ControllerSummary, ParameterChange, Tracking};
+use schemas::wire::{
+    controller_state, plant_flags, Command, ControllerStatus, ParameterTable, PlantState, ReferenceProfile,
+};
 
 use crate::adaptive::FlightLaw;
 use crate::baseline::{BaselineWeights, Measurement, Setpoint, MODES};
@@ -152,6 +154,12 @@ pub struct ControllerReport {
     pub wall_s: f64,
     /// Times it was found preempted while it polled for a state and blocked instead for a while.
     pub poll_back_offs: u64,
+    /// The adaptive parameters a ground station set, as applied (docs/runtime.md §10).
+    pub parameter_changes: Vec<ParameterChange>,
+    /// Parameter tables refused by their check.
+    pub bad_parameters: u64,
+    /// The adaptive law's settings at the end (Γ, ν, bound, filter Hz); `None` for the baseline.
+    pub adaptive: Option<[f64; 4]>,
 }
 
 /// Columns of `controller.csv`.
@@ -251,6 +259,7 @@ struct Ports {
     commands: services::Sender<Command>,
     status: services::Sender<ControllerStatus>,
     reference: services::Receiver<ReferenceProfile>,
+    parameters: services::Receiver<ParameterTable>,
 }
 
 /// The beam indices of the scored wings ([`WING_COMPONENTS`]) in the data's component order
@@ -312,6 +321,7 @@ fn answer(
         commands: services::command_sender(&node)?,
         status: services::controller_status_sender(&node)?,
         reference: services::reference_receiver(&node)?,
+        parameters: services::parameters_receiver(&node)?,
     };
     let mut report = ControllerReport {
         law: Some(law.law()),
@@ -320,6 +330,7 @@ fn answer(
             waiting.poll_ns as f64 * 1e-9,
             waiting.delay_ns as f64 * 1e-9,
         ],
+        adaptive: law.adaptive_config().map(|c| settings(&c)),
         ..ControllerReport::default()
     };
     let mut profile = wait_for_profile(&ports, reference_wait_s, &mut report)?;
@@ -362,6 +373,7 @@ fn answer(
         if state.deadline_ns > 0 {
             report.state_age.record(received_ns.saturating_sub(state.deadline_ns));
         }
+        take_parameters(&ports, law, &mut report, state.header.sim_time_s)?;
         if let Some(p) = take_profile(&ports, &mut report)? {
             // Several publishers (gtm fly, the MAVLink bridge): the latest sent is in force.
             if profile.is_none_or(|current| p.header.sent_ns >= current.header.sent_ns) {
@@ -502,6 +514,48 @@ fn take_profile(
         }
     }
     Ok(newest)
+}
+
+/// The adaptive settings as the four values of the parameter table and the status.
+fn settings(c: &AdaptiveConfig) -> [f64; 4] {
+    [c.gamma, c.nu, c.theta_max, c.filter_hz]
+}
+
+/// Applies the adaptive law's parameters of the newest valid table that a ground station set
+/// and that differ from those in force, recording each change at `t`.
+fn take_parameters(
+    ports: &Ports,
+    law: &mut FlightLaw,
+    report: &mut ControllerReport,
+    t: f64,
+) -> Result<(), ControllerError> {
+    use schemas::parameters::{ADAPT_GAMMA, TABLE};
+    let (newest, refused) = services::newest_parameters(&ports.parameters)?;
+    report.bad_parameters += refused;
+    let (Some(table), Some(config)) = (newest, law.adaptive_config()) else { return Ok(()) };
+    let current = settings(&config);
+    let mut wanted = current;
+    for (k, value) in wanted.iter_mut().enumerate() {
+        if table.is_set(ADAPT_GAMMA + k) {
+            *value = table.values[ADAPT_GAMMA + k];
+        }
+    }
+    if wanted == current {
+        return Ok(());
+    }
+    let [gamma, nu, theta_max, filter_hz] = wanted;
+    let retuned = AdaptiveConfig { gamma, nu, theta_max, filter_hz };
+    let refused = law.retune(&retuned).err().map(|e| e.to_string());
+    report.adaptive = law.adaptive_config().map(|c| settings(&c));
+    for k in (0..4).filter(|&k| wanted[k] != current[k]) {
+        report.parameter_changes.push(ParameterChange {
+            name: TABLE[ADAPT_GAMMA + k].name.to_string(),
+            value: wanted[k],
+            sim_time_s: t,
+            refused: refused.clone(),
+        });
+    }
+    Ok(())
 }
 
 /// The next state a controller expects: newer than the one it answered and, in real time,
@@ -724,6 +778,7 @@ fn publish_status(
     status.commands_sent = report.commands_sent;
     status.states_received = report.states_received;
     status.tracking_error = errors(s, sp);
+    status.adaptive = report.adaptive.unwrap_or_default();
     status.header.sent_ns = monotonic_ns();
     ports.status.send(status)?;
     Ok(())
@@ -780,6 +835,9 @@ pub fn summary(r: &ControllerReport) -> ControllerSummary {
         },
         cpu: r.cpu.share(r.wall_s),
         poll_back_offs: r.poll_back_offs,
+        adaptive: r.adaptive,
+        parameter_changes: r.parameter_changes.clone(),
+        bad_parameters: r.bad_parameters,
     }
 }
 

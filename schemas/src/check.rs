@@ -113,6 +113,21 @@ pub const SETPOINT_LIMITS: [(&str, f64, f64); 4] = [
     ("altitude_m", -500.0, 15_000.0),
 ];
 
+impl crate::wire::ParameterTable {
+    /// The table's length is the parameters', every value in its range, the set mask within
+    /// the table, the changed index a set one.
+    pub fn check(&self) -> Result<(), SampleError> {
+        let n = crate::parameters::TABLE.len();
+        if self.count as usize != n {
+            return Err(refuse("count", format!("{} parameters, this build has {n}", self.count)));
+        }
+        if self.set_mask >> n != 0 || !self.is_set(self.changed as usize) {
+            return Err(refuse("set_mask", format!("{:#x} with changed = {}", self.set_mask, self.changed)));
+        }
+        crate::parameters::check_values(self.used()).map_err(|e| refuse("values", e))
+    }
+}
+
 impl ReferenceProfile {
     /// The points in use.
     pub fn used(&self) -> &[SetpointPoint] {

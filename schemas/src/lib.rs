@@ -8,6 +8,7 @@
 
 pub mod check;
 pub mod config;
+pub mod parameters;
 #[cfg(feature = "ipc")]
 pub mod services;
 pub mod summary;

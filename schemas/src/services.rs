@@ -11,6 +11,7 @@
 //! | `gtm/plant/status` | [`PlantStatus`] | 1 | 2 | 1 | no |
 //! | `gtm/controller/status` | [`ControllerStatus`] | 1 | 4 | 8 | no |
 //! | `gtm/reference` | [`ReferenceProfile`] | 1 (the profile in force) | 4 | 4 | no |
+//! | `gtm/parameters` | [`ParameterTable`] | 1 (the table in force: a late controller gets it) | 4 | 4 | no |
 //!
 //! All use safe overflow: a full subscriber queue drops its oldest sample (latest-value
 //! semantics), so a slow reader never blocks a writer.
@@ -31,7 +32,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use crate::wire::{Command, ControllerStatus, PlantState, PlantStatus, ReferenceProfile};
+use crate::wire::{Command, ControllerStatus, ParameterTable, PlantState, PlantStatus, ReferenceProfile};
 
 /// The service type of every port: inter-process, shared memory.
 pub type Ipc = ipc::Service;
@@ -46,6 +47,8 @@ pub const PLANT_STATUS: &str = "gtm/plant/status";
 pub const CONTROLLER_STATUS: &str = "gtm/controller/status";
 /// Name of the reference service.
 pub const REFERENCE: &str = "gtm/reference";
+/// Name of the live parameters' service.
+pub const PARAMETERS: &str = "gtm/parameters";
 
 /// Nodes a service admits (plant, controllers during a swap, bridge, tools, tests).
 const MAX_NODES: usize = 16;
@@ -223,6 +226,11 @@ pub fn controller_status(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, Controll
 /// `gtm/reference`.
 pub fn reference(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, ReferenceProfile, ()>, IpcError> {
     pubsub(node, REFERENCE, Qos { history: 1, buffer: 4, publishers: 4, subscribers: 8 })
+}
+
+/// `gtm/parameters`.
+pub fn parameters(node: &Node<Ipc>) -> Result<PubSubFactory<Ipc, ParameterTable, ()>, IpcError> {
+    pubsub(node, PARAMETERS, Qos { history: 1, buffer: 4, publishers: 4, subscribers: 8 })
 }
 
 /// The event service paired with data service `name`.
@@ -427,6 +435,34 @@ pub fn controller_status_receiver(node: &Node<Ipc>) -> Result<Receiver<Controlle
 /// Publishes reference profiles.
 pub fn reference_sender(node: &Node<Ipc>) -> Result<Sender<ReferenceProfile>, IpcError> {
     sender(node, REFERENCE, reference(node)?, false)
+}
+
+/// Publishes the parameter table.
+pub fn parameters_sender(node: &Node<Ipc>) -> Result<Sender<ParameterTable>, IpcError> {
+    sender(node, PARAMETERS, parameters(node)?, false)
+}
+
+/// Receives the parameter table (the one in force on connect).
+pub fn parameters_receiver(node: &Node<Ipc>) -> Result<Receiver<ParameterTable>, IpcError> {
+    receiver(node, PARAMETERS, parameters(node)?, 1, false)
+}
+
+/// Takes every parameter table waiting on `receiver`: the newest that passes its check, and
+/// how many failed it (to be counted; they are dropped).
+pub fn newest_parameters(
+    receiver: &Receiver<ParameterTable>,
+) -> Result<(Option<ParameterTable>, u64), IpcError> {
+    let (mut newest, mut refused) = (None::<ParameterTable>, 0);
+    while let Some(table) = receiver.try_receive()? {
+        match table.check() {
+            Ok(()) if newest.is_none_or(|n| table.header.sequence >= n.header.sequence) => {
+                newest = Some(table)
+            }
+            Ok(()) => {}
+            Err(_) => refused += 1,
+        }
+    }
+    Ok((newest, refused))
 }
 
 /// Receives reference profiles (the one in force on connect).

@@ -103,6 +103,21 @@ pub struct FailsafeRecord {
     pub holder: Option<Holder>,
 }
 
+/// A parameter set by a ground station (docs/runtime.md §10): asked of the bridge, or
+/// applied by the process that owns it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterChange {
+    /// The parameter's name (`ADAPT_GAMMA`, …).
+    pub name: String,
+    /// The value asked for, or applied.
+    pub value: f64,
+    /// Simulated time of the set (the latest state's), s.
+    pub sim_time_s: f64,
+    /// Whether it was taken; why not otherwise.
+    pub refused: Option<String>,
+}
+
 /// ω·h of the stiffest elastic mode.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -189,6 +204,10 @@ pub struct PlantSummary {
     pub failsafe_episodes: u64,
     /// The first episodes with their times.
     pub failsafe: Vec<FailsafeRecord>,
+    /// The FAILSAFE parameters a ground station set in flight, as applied.
+    pub parameter_changes: Vec<ParameterChange>,
+    /// Parameter tables refused by their check.
+    pub bad_parameters: u64,
     /// The last step was flown on the failsafe hold.
     pub ended_in_failsafe: bool,
     /// Authority handovers.
@@ -375,6 +394,13 @@ pub struct ControllerSummary {
     pub cpu: CpuShare,
     /// Times the state poll backed off to sleeping.
     pub poll_back_offs: u64,
+    /// The adaptive law's settings at the end: Γ, ν, projection bound, filter corner (Hz);
+    /// `None` for the baseline.
+    pub adaptive: Option<[f64; 4]>,
+    /// The adaptive law's parameters a ground station set in flight, as applied.
+    pub parameter_changes: Vec<ParameterChange>,
+    /// Parameter tables refused by their check.
+    pub bad_parameters: u64,
 }
 
 /// `bridge_summary.json` (docs/formats.md §3).
@@ -414,6 +440,8 @@ pub struct BridgeSummary {
     pub refused: BTreeMap<String, u64>,
     /// Reference profiles published.
     pub profiles_published: u64,
+    /// Every parameter set asked for (PARAM_SET), taken or refused.
+    pub parameter_sets: Vec<ParameterChange>,
     /// CPU time.
     pub cpu: CpuShare,
 }

@@ -265,7 +265,7 @@ pub mod controller_state {
 
 /// A controller's status.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.ControllerStatus.v2"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.ControllerStatus.v3"))]
 #[repr(C)]
 pub struct ControllerStatus {
     /// Status sequence; `sim_time_s` of the last answered state.
@@ -286,6 +286,55 @@ pub struct ControllerStatus {
     pub tracking_error: [f64; 4],
     /// Norm of the adaptive parameters (0 for the baseline).
     pub parameter_norm: f64,
+    /// The adaptive law's settings in force: Γ, ν, the projection bound, the filter corner
+    /// (Hz); zeros for the baseline.
+    pub adaptive: [f64; 4],
+}
+
+/// Capacity of a [`ParameterTable`].
+pub const MAX_PARAMETERS: usize = 32;
+
+/// The live parameters (`schemas::parameters::TABLE`) as the MAVLink bridge holds them,
+/// published on `gtm/parameters` after every set it accepts (docs/runtime.md §10).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("gtm.ParameterTable.v1"))]
+#[repr(C)]
+pub struct ParameterTable {
+    /// `sequence`: sets so far; `sim_time_s`: the simulated time of the last one.
+    pub header: SampleHeader,
+    /// Parameters in use (the length of the table).
+    pub count: u32,
+    /// The index of the parameter the last set changed.
+    pub changed: u32,
+    /// Bit k: parameter k was set by a ground station (the others keep what the processes
+    /// were configured with).
+    pub set_mask: u64,
+    /// Every value, in table order.
+    pub values: [f64; MAX_PARAMETERS],
+}
+
+impl Default for ParameterTable {
+    fn default() -> Self {
+        Self {
+            header: SampleHeader::default(),
+            count: 0,
+            changed: 0,
+            set_mask: 0,
+            values: [0.0; MAX_PARAMETERS],
+        }
+    }
+}
+
+impl ParameterTable {
+    /// The values in use.
+    pub fn used(&self) -> &[f64] {
+        &self.values[..(self.count as usize).min(MAX_PARAMETERS)]
+    }
+
+    /// Whether parameter `k` was set by a ground station.
+    pub fn is_set(&self, k: usize) -> bool {
+        k < 64 && self.set_mask & (1 << k) != 0
+    }
 }
 
 /// One point of a reference profile: from `time_s`, the setpoint moves linearly over `ramp_s`
@@ -338,6 +387,7 @@ const _: () = {
     assert!(size_of::<Command>() == 24 + 8 + 8 + 4 + 4 + 32);
     assert!(offset_of!(Command, controls) == 48);
     assert!(size_of::<PlantStatus>() == 24 + 16 + 8 + 32 + 7 * 8 + 8 * reject::KINDS + 5 * 24);
-    assert!(size_of::<ControllerStatus>() == 24 + 16 + 16 + 32 + 8);
+    assert!(size_of::<ControllerStatus>() == 24 + 16 + 16 + 32 + 8 + 32);
+    assert!(size_of::<ParameterTable>() == 24 + 8 + 8 + 8 * MAX_PARAMETERS);
     assert!(size_of::<ReferenceProfile>() == 24 + 8 + 48 * MAX_SETPOINTS);
 };

@@ -26,9 +26,11 @@ use nalgebra::DVector;
 use schemas::config::{FailsafeHold, PlantRuntime};
 use schemas::monotonic_ns;
 use schemas::services::{self, IpcError};
-use schemas::summary::{FailsafeRecord, Holder, IntegratorTimes, LatencyUs, OmegaH, PlantSummary, Schedule};
+use schemas::summary::{
+    FailsafeRecord, Holder, IntegratorTimes, LatencyUs, OmegaH, ParameterChange, PlantSummary, Schedule,
+};
 use schemas::wire::{
-    plant_flags, reject, Command, PlantState, PlantStatus, MAX_BEAMS, MAX_ELASTIC, MAX_MODES,
+    plant_flags, reject, Command, ParameterTable, PlantState, PlantStatus, MAX_BEAMS, MAX_ELASTIC, MAX_MODES,
 };
 
 use gate::CommandGate;
@@ -161,6 +163,7 @@ struct Plant<'a> {
     state_tx: services::Sender<PlantState>,
     command_rx: services::Receiver<Command>,
     status_tx: services::Sender<PlantStatus>,
+    parameters_rx: services::Receiver<ParameterTable>,
     gate: CommandGate,
     stats: Stats,
     sample: Box<PlantState>,
@@ -205,6 +208,7 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         state_tx: services::plant_state_sender(&node)?,
         command_rx: services::command_receiver(&node, true)?,
         status_tx: services::plant_status_sender(&node)?,
+        parameters_rx: services::parameters_receiver(&node)?,
         gate: CommandGate::new(ranges),
         stats: Stats { failsafe_log: Vec::with_capacity(stats::FAILSAFE_LOG), ..Stats::default() },
         sample: Box::default(),
@@ -648,7 +652,33 @@ impl Plant<'_> {
         }
     }
 
+    /// Applies the FAILSAFE parameters of the newest valid table that a ground station set and
+    /// that differ from those in force (checked with the status, off the critical path),
+    /// recording each change at `t`.
+    fn take_parameters(&mut self, t: f64) -> Result<(), PlantError> {
+        use schemas::parameters::{failsafe_hold, FS_HOLD, FS_TIMEOUT};
+        let (newest, refused) = services::newest_parameters(&self.parameters_rx)?;
+        self.stats.bad_parameters += refused;
+        let Some(table) = newest else { return Ok(()) };
+        let mut record = |name: &str, value: f64| {
+            let change = ParameterChange { name: name.into(), value, sim_time_s: t, refused: None };
+            self.stats.parameter_changes.push(change);
+        };
+        let timeout = table.values[FS_TIMEOUT];
+        if table.is_set(FS_TIMEOUT) && timeout != self.runtime.failsafe_timeout_s {
+            self.runtime.failsafe_timeout_s = timeout;
+            record("FS_TIMEOUT", timeout);
+        }
+        let hold = failsafe_hold(table.values[FS_HOLD]);
+        if table.is_set(FS_HOLD) && hold != self.runtime.failsafe_hold {
+            self.runtime.failsafe_hold = hold;
+            record("FS_HOLD", table.values[FS_HOLD]);
+        }
+        Ok(())
+    }
+
     fn publish_status(&mut self, t: f64, finished: bool) -> Result<(), PlantError> {
+        self.take_parameters(t)?;
         let s = &mut self.status;
         s.header.sequence += 1;
         s.header.sim_time_s = t;
@@ -734,6 +764,8 @@ pub fn summary(r: &PlantReport, mode: Mode) -> PlantSummary {
             })
             .collect(),
         ended_in_failsafe: r.ended_in_failsafe,
+        parameter_changes: s.parameter_changes.clone(),
+        bad_parameters: s.bad_parameters,
         authority_changes: r.gate.authority_changes,
         authority: r.gate.authority().map(holder),
         rejected,

@@ -58,6 +58,10 @@ pub struct Stats {
     /// The first [`FAILSAFE_LOG`] of them, in order (capacity reserved at start: no
     /// allocation in the loop).
     pub failsafe_log: Vec<FailsafeInterval>,
+    /// The FAILSAFE parameters a ground station set, as applied (docs/runtime.md §10).
+    pub parameter_changes: Vec<schemas::summary::ParameterChange>,
+    /// Parameter tables refused by their check.
+    pub bad_parameters: u64,
     /// State published → its answer received.
     pub round_trip: Latency,
     /// State published → received by the controller.
