@@ -97,7 +97,7 @@ fn fly_with(
     let (s, d) = (path.to_str().unwrap(), dir.to_str().unwrap());
     let common = ["--scenario", s, "--prefix", &p, "--out", d, "--quiet"];
     let bridge = Proc::spawn("gtm-bridge", &[&common[..], &["--gcs", &gcs], bridge_args].concat());
-    let controller = Proc::spawn("gtm-controller", &[&common[..], &["--reference-wait", "0"]].concat());
+    let controller = Proc::spawn("gtm-controller", &common);
     let plant = Proc::spawn("gtm-plant", &[&common[..], &["--mode", mode]].concat());
     let status = client.wait().expect("client");
     let (plant_status, stderr) = plant.finish(Duration::from_secs(120));
@@ -344,9 +344,8 @@ fn a_ground_stations_connect_requests_are_all_answered_at_once() {
     // What the answers say.
     let version = &step("autopilot_version")["reply_message"];
     let capabilities = number(version, &["capabilities"]) as u64;
-    // MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET, parameters cast to floats; no mission
-    // protocol claimed.
-    assert_eq!(capabilities, 8192 | 8 | 64 | 131_072, "capabilities {capabilities:#x}");
+    // MAVLink 2, COMMAND_INT, SET_ATTITUDE_TARGET, MISSION_INT, parameters cast to floats.
+    assert_eq!(capabilities, 8192 | 8 | 64 | 4 | 131_072, "capabilities {capabilities:#x}");
     let home = &step("home_position")["reply_message"];
     assert_eq!((number(home, &["latitude"]), number(home, &["longitude"])), (379_402_000.0, -754_664_000.0));
     let gps = &step("gps_raw_int")["reply_message"];
@@ -431,12 +430,37 @@ fn parameters_are_listed_read_and_set_live_in_the_controller_plant_and_bridge() 
     println!("plant: {}", plant["parameter_changes"]);
     assert_eq!(plant["parameter_changes"][0]["name"], "FS_TIMEOUT");
     let bridge_sets = run.bridge["parameter_sets"].as_array().expect("parameter_sets");
-    assert_eq!(bridge_sets.len(), 5, "{bridge_sets:?}");
+    assert_eq!(bridge_sets.len(), 6, "{bridge_sets:?}");
     assert!(bridge_sets[1]["refused"].as_str().is_some_and(|r| r.contains("ADAPT_GAMMA")));
     let set_time = number(&bridge_sets[0], &["sim_time_s"]);
     let applied = number(&changes[0], &["sim_time_s"]);
     println!("ADAPT_GAMMA set at t = {set_time:.3} s, applied by the controller at t = {applied:.3} s");
     assert!(applied >= set_time && applied - set_time < 0.5, "applied at {applied} s, set at {set_time} s");
+    // CTRL_LAW 1: a baseline controller started by the one in authority took over, bumpless
+    // (no FAILSAFE), and the ground station was told.
+    assert_eq!(echo("law"), 1.0);
+    println!("CTRL_LAW = 1: {:?} after {} s", c["law_change_text"], c["law_change_s"]);
+    assert!(number(c, &["law_change_s"]) < 10.0);
+    let law_set =
+        changes.as_array().and_then(|a| a.iter().find(|p| p["name"] == "CTRL_LAW")).expect("CTRL_LAW");
+    assert_eq!((number(law_set, &["value"]), law_set["refused"].is_null()), (1.0, true), "{law_set}");
+    assert_eq!(controller["ending"], "LostAuthority");
+    let successor = run.dir.join("ctrl-law-baseline").join("controller_summary.json");
+    assert!((0..200).any(|_| successor.exists() || {
+        std::thread::sleep(Duration::from_millis(50));
+        false
+    }));
+    std::thread::sleep(Duration::from_millis(200));
+    let successor = json(&successor);
+    assert_eq!(
+        (&successor["law"], &successor["ending"]),
+        (&serde_json::json!("baseline"), &serde_json::json!("Finished"))
+    );
+    // One handover (the first claim is not a change), to the successor, with no FAILSAFE.
+    assert_eq!(number(&plant, &["authority_changes"]), 1.0);
+    let holder = number(&plant, &["authority", "controller"]);
+    assert!(c["law_change_text"].as_str().is_some_and(|t| t.contains(&format!("controller {holder} "))));
+    assert_eq!(number(&plant, &["failsafe_episodes"]), 0.0, "{}", plant["failsafe"]);
     // ATTITUDE at the 5 Hz set.
     let after = number(&sets["attitude_rate"], &["wall"]) + 0.5;
     let stamps: Vec<f64> = messages(c, "ATTITUDE")
@@ -502,4 +526,128 @@ fn mavproxy_lists_every_parameter_and_sets_the_running_controllers_gamma() {
         (Some("ADAPT_GAMMA"), Some(0.6f32 as f64))
     );
     assert_eq!(controller["adaptive"][0].as_f64(), Some(0.6f32 as f64));
+}
+
+/// The corners of the rectangle the mission test flies, north and east of home, m: 60 km
+/// north, 50 km east, back south, back home (the aircraft starts at home heading north). At
+/// 240 m/s the fly-by turns have radii of about 16 km: the legs are long enough to settle on.
+const RECTANGLE: [[f64; 2]; 4] = [[60_000.0, 0.0], [60_000.0, 50_000.0], [0.0, 50_000.0], [0.0, 0.0]];
+
+#[test]
+fn a_mission_loaded_by_mavproxy_is_flown_waypoint_by_waypoint() {
+    let _one_at_a_time = exclusive();
+    let dir = scratch_dir("mission_file");
+    let home = schemas::config::Home::default();
+    let mut wpl = String::from("QGC WPL 110\n");
+    for (k, [north, east]) in RECTANGLE.iter().enumerate() {
+        let (lat, lon) = bridge::mission::item_position(&home, *north, *east);
+        let (lat, lon) = (f64::from(lat) * 1e-7, f64::from(lon) * 1e-7);
+        wpl += &format!("{k}\t0\t0\t16\t0\t0\t0\t0\t{lat:.7}\t{lon:.7}\t9144\t1\n");
+    }
+    let file = dir.join("rectangle.waypoints");
+    std::fs::write(&file, wpl).expect("waypoint file");
+    let text = r#"name = "mission"
+duration_s = 900.0
+[model]
+n = 5
+[output]
+log_rate_hz = 10.0
+plots = false
+[controller]
+law = "baseline"
+# The flight starts with the mission: the controller waits for the first reference,
+# which the bridge's guidance sends once the upload is complete, and the plant for it.
+reference_wait_s = 60.0
+[plant]
+lockstep_timeout_s = 90.0
+[bridge.rates]
+attitude_hz = 2.0
+named_value_float_hz = 0.0
+servo_output_raw_hz = 0.0
+"#;
+    let client = ["--mission", file.to_str().unwrap(), "--timeout", "400"];
+    let run = fly_with("mission", text, "lockstep", "mavproxy_client.py", &client, &[]);
+    let c = &run.client;
+    println!("MAVProxy: {c}");
+    assert!(c["error"].is_null(), "{}", c["error"]);
+    assert_eq!(number(c, &["sent"]), 4.0);
+    // Every waypoint reached, in order, and seen by MAVProxy.
+    assert_eq!(number(&run.bridge, &["waypoints_reached"]), 4.0, "{}", run.bridge);
+    assert_eq!(number(c, &["tlog", "MISSION_ITEM_REACHED"]), 4.0);
+    assert!(number(c, &["tlog", "MISSION_CURRENT"]) > 0.0);
+    // The track: the cross-track error on each leg once the turn onto it has settled and
+    // before the next begins (from 20 km along it to 18 km before its end), and how close it
+    // came to each corner (the fly-by turns cut them by R(1/cos 45° − 1), about 6.6 km).
+    let log = plant_log(&run.dir);
+    let (time, north, east) = (&log["time_s"], &log["X_m"], &log["Y_m"]);
+    let mut worst = [0.0_f64; 4];
+    let mut closest = [f64::INFINITY; 4];
+    for ((t, n), e) in time.iter().zip(north).zip(east) {
+        for k in 0..4 {
+            let b = RECTANGLE[k];
+            if *t > 60.0 {
+                // (The last corner is home, where the flight starts.)
+                closest[k] = closest[k].min((n - b[0]).hypot(e - b[1]));
+            }
+            let a = if k == 0 { [0.0, 0.0] } else { RECTANGLE[k - 1] };
+            let length = (b[0] - a[0]).hypot(b[1] - a[1]);
+            let u = [(b[0] - a[0]) / length, (b[1] - a[1]) / length];
+            let along = (n - a[0]) * u[0] + (e - a[1]) * u[1];
+            let cross = ((n - a[0]) * u[1] - (e - a[1]) * u[0]).abs();
+            if along > 20_000.0 && along < length - 18_000.0 && cross < 10_000.0 {
+                worst[k] = worst[k].max(cross);
+            }
+        }
+    }
+    println!("closest approach to each corner (m): {closest:.0?}; settled cross-track error on each leg (m): {worst:.1?}");
+    for (k, w) in worst.iter().enumerate() {
+        assert!(*w < 100.0, "leg {k}: cross-track error {w} m");
+    }
+    for (k, d) in closest[..3].iter().enumerate() {
+        assert!((6_000.0..7_300.0).contains(d), "corner {k}: passed {d} m from it, not on the fly-by circle");
+    }
+    assert!(closest[3] < bridge::mission::ACCEPTANCE_M, "home: passed {} m from it", closest[3]);
+}
+
+#[test]
+fn the_mission_protocol_uploads_downloads_refuses_retries_and_clears() {
+    let _one_at_a_time = exclusive();
+    let run = fly_with_client(
+        "mission_protocol",
+        &flight(16.0, ""),
+        "realtime",
+        &["mission", "--seconds", "1"],
+        &[],
+    );
+    let c = &run.client;
+    println!(
+        "mission protocol: {}",
+        serde_json::json!({
+            "upload": c["upload"], "download_s": c["download_s"], "set_current_s": c["set_current_s"],
+            "refused": c["refused"], "unanswered": c["unanswered"]["log"], "count_after": c["count_after"],
+        })
+    );
+    // The upload: each item asked for in turn, then ACCEPTED and the first item current.
+    assert_eq!(c["upload"]["log"], serde_json::json!([["request", 0], ["request", 1], ["ack", 0]]));
+    assert!(number(&c["upload"], &["seconds"]) < 0.5);
+    assert_eq!(
+        (number(&c["current_after_upload"], &["seq"]), number(&c["current_after_upload"], &["total"])),
+        (0.0, 2.0)
+    );
+    // The download gives back what was sent.
+    let items = c["download"].as_array().expect("download");
+    assert_eq!(items.len(), 2);
+    assert_eq!((number(&items[0], &["command"]), number(&items[1], &["command"])), (16.0, 17.0));
+    assert_eq!(number(&items[0], &["x"]), ((37.9402 + 0.5) * 1e7_f64).trunc());
+    assert_eq!(number(&items[1], &["param3"]), 3000.0);
+    assert!(number(c, &["download_s"]) < 0.5 && number(c, &["set_current_s"]) < 0.5);
+    // An unsupported item ends its upload (MAV_MISSION_UNSUPPORTED), the mission stays.
+    let refused = c["refused"]["log"].as_array().expect("refused");
+    assert_eq!(refused.last(), Some(&serde_json::json!(["ack", 3])), "{refused:?}");
+    // An unanswered request is asked again.
+    let requests = c["unanswered"]["log"].as_array().expect("unanswered").len();
+    assert!(requests >= 2, "{} requests", requests);
+    assert_eq!(number(c, &["count_after"]), 2.0);
+    assert_eq!(number(c, &["clear_ack"]), 0.0);
+    assert_eq!(number(&run.bridge, &["mission_items"]), 0.0);
 }

@@ -14,6 +14,9 @@ Modes:
              command
   params     the parameter protocol: the whole list, reads by name and index, sets taken,
              refused and unknown, a setpoint limit that then refuses a climb, a telemetry rate
+  mission    the mission protocol: an upload (each item as asked), its download, set current,
+             an upload refused for an unsupported item, an unanswered request asked again,
+             a clear
   connect    QGroundControl's connect requests in its order (AUTOPILOT_VERSION, AVAILABLE_MODES,
              COMPONENT_METADATA, the mission list), the legacy requests, message intervals, a
              COMMAND_INT and a command id no dialect knows, each sent once and timed to its
@@ -66,6 +69,25 @@ def wait_type(m, kind, timeout, seen, t0, condition=lambda msg: True):
     return None
 
 
+class NoVehicle(Exception):
+    """The vehicle was not heard, or not flying."""
+
+
+def vehicle(m, seen, t0, timeout=20, flying_ms=None):
+    """The vehicle's first heartbeat (raises NoVehicle without one within `timeout` s);
+    with `flying_ms`, once its positions are that far into the flight too (within 20 s).
+    Returns the heartbeat and that position (or None)."""
+    hb = wait_type(m, "HEARTBEAT", timeout, seen, t0)
+    if hb is None:
+        raise NoVehicle("no heartbeat")
+    if flying_ms is None:
+        return hb, None
+    gp = wait_type(m, "GLOBAL_POSITION_INT", 20, seen, t0, lambda g: g.time_boot_ms >= flying_ms)
+    if gp is None:
+        raise NoVehicle("no position")
+    return hb, gp
+
+
 def drain(m, seconds, seen, t0):
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -84,17 +106,13 @@ def acks(seen):
 
 
 def telemetry(args, m, seen, t0):
-    hb = wait_type(m, "HEARTBEAT", 10, seen, t0)
-    if hb is None:
-        return {"error": "no heartbeat"}
+    hb, _ = vehicle(m, seen, t0, timeout=10)
     drain(m, args.seconds, seen, t0)
     return {"system_id": hb.get_srcSystem(), "component_id": hb.get_srcComponent()}
 
 
 def climb(args, m, seen, t0):
-    gp = wait_type(m, "GLOBAL_POSITION_INT", 20, seen, t0, lambda g: g.time_boot_ms >= 1000)
-    if gp is None:
-        return {"error": "no position"}
+    _, gp = vehicle(m, seen, t0, flying_ms=1000)
     system = gp.get_srcSystem()
     target = gp.alt / 1000.0 + args.climb
     command_long(m, system, MAV_CMD_DO_CHANGE_ALTITUDE, [target, 0.0])
@@ -104,9 +122,7 @@ def climb(args, m, seen, t0):
 
 
 def signing(args, m, seen, t0):
-    hb = wait_type(m, "HEARTBEAT", 20, seen, t0)
-    if hb is None:
-        return {"error": "no heartbeat"}
+    hb, _ = vehicle(m, seen, t0)
     system = hb.get_srcSystem()
     out = {}
     # Unsigned: must be refused, no acknowledgement.
@@ -129,9 +145,7 @@ def signing(args, m, seen, t0):
 
 
 def fuzz(args, m, seen, t0):
-    hb = wait_type(m, "HEARTBEAT", 20, seen, t0)
-    if hb is None:
-        return {"error": "no heartbeat"}
+    hb, _ = vehicle(m, seen, t0)
     system = hb.get_srcSystem()
     bridge = ("127.0.0.1", args.bridge_port)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -174,6 +188,30 @@ def fuzz(args, m, seen, t0):
         drain(m, 0.002, seen, t0)
     drain(m, 1.0, seen, t0)
     protocol_acks = sum(1 for d in seen[first:] if d["mavpackettype"] == "COMMAND_ACK")
+    # The parameter and mission protocols with random contents: unknown and known names
+    # with random values, item requests and items out of any upload, random counts, random
+    # current items. Answered or dropped; the bridge goes on.
+    names = [b"ADAPT_GAMMA", b"FS_TIMEOUT", b"SR_ATTITUDE", b"SR_HEARTBEAT", b"SP_ALT_MIN", b"NO_SUCH", b"", b"\xff\xfe"]
+    for k in range(200):
+        value = rng.choice(specials) if rng.random() < 0.5 else rng.uniform(-1e6, 1e6)
+        choice = k % 6
+        if choice == 0:
+            m.mav.param_set_send(system, 1, rng.choice(names), value, rng.randint(1, 10))
+        elif choice == 1:
+            m.mav.param_request_read_send(system, 1, rng.choice(names), rng.randint(-2, 40))
+        elif choice == 2:
+            m.mav.mission_count_send(system, 1, rng.randint(0, 65535), rng.randint(0, 3))
+        elif choice == 3:
+            m.mav.mission_item_int_send(system, 1, rng.randint(0, 300), rng.randint(0, 20), rng.choice([16, 17, 18, 20, 178, 186, 45000 % 65536]),
+                                        0, 1, value, value, value, value, rng.randint(-2**31, 2**31 - 1),
+                                        rng.randint(-2**31, 2**31 - 1), value, 0)
+        elif choice == 4:
+            m.mav.mission_request_int_send(system, 1, rng.randint(0, 65535), 0)
+        else:
+            m.mav.mission_set_current_send(system, 1, rng.randint(0, 65535))
+        drain(m, 0.002, seen, t0)
+    m.mav.mission_clear_all_send(system, 1, 0)
+    drain(m, 0.5, seen, t0)
     # Still serving: a valid command is acknowledged.
     command_long(m, system, MAV_CMD_DO_CHANGE_SPEED, [0.0, 243.0])
     ack = wait_type(m, "COMMAND_ACK", 5, seen, t0)
@@ -223,12 +261,9 @@ def request(m, system, command, params, reply, seen, t0, timeout=1.0):
 
 
 def connect_sequence(args, m, seen, t0):
-    hb = wait_type(m, "HEARTBEAT", 20, seen, t0)
-    if hb is None:
-        return {"error": "no heartbeat"}
+    # Once the flight is under way (positions arrive).
+    hb, _ = vehicle(m, seen, t0, flying_ms=500)
     system = hb.get_srcSystem()
-    # The flight is under way once positions arrive.
-    wait_type(m, "GLOBAL_POSITION_INT", 20, seen, t0, lambda g: g.time_boot_ms >= 500)
     steps = {}
     # QGroundControl's order on connect.
     steps["autopilot_version"] = request(m, system, MAV_CMD_REQUEST_MESSAGE, [148], "AUTOPILOT_VERSION", seen, t0)
@@ -288,11 +323,8 @@ def param_values(new):
 
 
 def parameters(args, m, seen, t0):
-    hb = wait_type(m, "HEARTBEAT", 20, seen, t0)
-    if hb is None:
-        return {"error": "no heartbeat"}
+    hb, gp = vehicle(m, seen, t0, flying_ms=1000)
     system = hb.get_srcSystem()
-    gp = wait_type(m, "GLOBAL_POSITION_INT", 20, seen, t0, lambda g: g.time_boot_ms >= 1000)
     out = {}
     listed = {}
 
@@ -316,7 +348,7 @@ def parameters(args, m, seen, t0):
         return {"seconds": seconds, "reply": got[0] if got else None}
 
     out["read_name"] = one(lambda: m.mav.param_request_read_send(system, 1, b"ADAPT_GAMMA", -1))
-    out["read_index"] = one(lambda: m.mav.param_request_read_send(system, 1, b"", 13))
+    out["read_index"] = one(lambda: m.mav.param_request_read_send(system, 1, b"", 14))
     out["read_unknown"] = one(lambda: m.mav.param_request_read_send(system, 1, b"NO_SUCH", -1), "PARAM_ERROR")
     sets = {}
     for key, name, value in [
@@ -332,14 +364,105 @@ def parameters(args, m, seen, t0):
     out["sets"] = sets
     # Above the new altitude limit: a climb is refused.
     command_long(m, system, MAV_CMD_DO_CHANGE_ALTITUDE, [gp.alt / 1000.0 + 100.0, 0.0])
+    # The law: CTRL_LAW 1 starts a baseline controller, which takes over (told in STATUSTEXT).
+    start = time.monotonic()
+    sets["law"] = one(lambda: m.mav.param_set_send(system, 1, b"CTRL_LAW", 1.0, 1))
+    took = wait_type(m, "STATUSTEXT", 10, seen, t0, lambda s: "(baseline) holds authority" in s.text)
+    out["law_change_s"] = None if took is None else time.monotonic() - start
+    out["law_change_text"] = None if took is None else took.text
     drain(m, args.seconds, seen, t0)
     out["acks"] = acks(seen)
     return out
 
 
+def mission_protocol(args, m, seen, t0):
+    hb, _ = vehicle(m, seen, t0, flying_ms=500)
+    system = hb.get_srcSystem()
+    out = {}
+    home = (37.9402, -75.4664)
+    items = [
+        # Far north (the aircraft flies toward it), then an unlimited loiter.
+        (16, 0, [0, 0, 0, 0], int((home[0] + 0.5) * 1e7), int(home[1] * 1e7), 9144.0),
+        (17, 0, [0, 0, 3000, 0], int((home[0] + 0.6) * 1e7), int(home[1] * 1e7), 9144.0),
+    ]
+
+    def send_item(seq, item):
+        command, frame, p, x, y, z = item
+        m.mav.mission_item_int_send(system, 1, seq, frame, command, 0, 1, *p, x, y, z, 0)
+
+    def upload(items, answer=True):
+        log = []
+        read = [0]
+
+        def step(new):
+            # exchange() passes every message since the count: each is handled once.
+            fresh, read[0] = new[read[0]:], len(new)
+            for d in fresh:
+                kind = d["mavpackettype"]
+                if kind == "MISSION_REQUEST_INT":
+                    log.append(("request", d["seq"]))
+                    if answer and d["seq"] < len(items):
+                        send_item(d["seq"], items[d["seq"]])
+                elif kind == "MISSION_ACK":
+                    log.append(("ack", d["type"]))
+                    return True
+            return False
+
+        seconds = exchange(m, lambda: m.mav.mission_count_send(system, 1, len(items), 0), step,
+                           1.5 if answer else 4.0, seen, t0)
+        return {"seconds": seconds, "log": log}
+
+    out["upload"] = upload(items)
+    current = wait_type(m, "MISSION_CURRENT", 3, seen, t0)
+    out["current_after_upload"] = None if current is None else current.to_dict()
+    # Download.
+    got = {}
+    read = [0]
+
+    def download(new):
+        fresh, read[0] = new[read[0]:], len(new)
+        for d in fresh:
+            if d["mavpackettype"] == "MISSION_COUNT":
+                got["count"] = d["count"]
+                for seq in range(d["count"]):
+                    m.mav.mission_request_int_send(system, 1, seq, 0)
+            elif d["mavpackettype"] == "MISSION_ITEM_INT":
+                got.setdefault("items", {})[d["seq"]] = d
+        return "count" in got and len(got.get("items", {})) == got["count"]
+
+    out["download_s"] = exchange(m, lambda: m.mav.mission_request_list_send(system, 1, 0), download, 1.5, seen, t0)
+    m.mav.mission_ack_send(system, 1, 0, 0)
+    out["download"] = [got.get("items", {}).get(k) for k in range(got.get("count", 0))]
+    # Set current.
+    current = {}
+
+    def became(new):
+        for d in new:
+            if d["mavpackettype"] == "MISSION_CURRENT" and d["seq"] == 1:
+                current.update(d)
+        return bool(current)
+
+    out["set_current_s"] = exchange(m, lambda: m.mav.mission_set_current_send(system, 1, 1), became, 1.5, seen, t0)
+    # An unsupported item (MAV_CMD_NAV_RETURN_TO_LAUNCH) ends its upload with the reason.
+    out["refused"] = upload([items[0], (20, 0, [0, 0, 0, 0], 0, 0, 0.0)])
+    # An item not sent: the request is repeated.
+    out["unanswered"] = upload(items[:1], answer=False)
+    # What the vehicle holds now, then a clear.
+    count = {}
+    exchange(m, lambda: m.mav.mission_request_list_send(system, 1, 0),
+             lambda new: any(d["mavpackettype"] == "MISSION_COUNT" and not count.update(d) for d in new), 1.5, seen, t0)
+    out["count_after"] = count.get("count")
+    acked = {}
+    exchange(m, lambda: m.mav.mission_clear_all_send(system, 1, 0),
+             lambda new: any(d["mavpackettype"] == "MISSION_ACK" and not acked.update(d) for d in new), 1.5, seen, t0)
+    out["clear_ack"] = acked.get("type")
+    drain(m, args.seconds, seen, t0)
+    return out
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("mode", choices=["telemetry", "climb", "signing", "fuzz", "connect", "params"])
+    p.add_argument("mode", choices=["telemetry", "climb", "signing", "fuzz", "connect", "params", "mission"])
     p.add_argument("--port", type=int, required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--seconds", type=float, default=10.0)
@@ -360,8 +483,12 @@ def main():
         "fuzz": fuzz,
         "connect": connect_sequence,
         "params": parameters,
+        "mission": mission_protocol,
     }
-    result = modes[args.mode](args, m, seen, t0)
+    try:
+        result = modes[args.mode](args, m, seen, t0)
+    except NoVehicle as e:
+        result = {"error": str(e)}
     result["messages"] = seen
     with open(args.out, "w") as f:
         json.dump(result, f)

@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
 """MAVProxy, headless, driven through pexpect, as a ground station for the bridge tests.
 
-Starts MAVProxy (`python3 -m MAVProxy.mavproxy --master udpin:127.0.0.1:PORT`) (writing OUT.ready once it runs) in the
-directory of --out, waits for the vehicle and its parameters, runs `param show`, sets the
-adaptive law's Γ with `param set` and reads it back. Writes what it saw as JSON to --out.
+Starts MAVProxy (`python3 -m MAVProxy.mavproxy --master udpin:127.0.0.1:PORT`) (writing
+OUT.ready once it runs) in the directory of --out and waits for the vehicle and its
+parameters. Then, without --mission, runs `param show`, sets the adaptive law's Γ with
+`param set` and reads it back; with --mission FILE, loads the waypoints with `wp load FILE`
+and waits until the last one is current and the flight has ended. Afterwards it counts the messages of MAVProxy's
+telemetry log (mav.tlog) by type. Writes what it saw as JSON to --out.
 """
 import argparse
 import json
@@ -21,7 +24,7 @@ def run(args):
         "-m", "MAVProxy.mavproxy",
         "--master", f"udpin:127.0.0.1:{args.port}",
         "--source-system", "250",
-        "--default-modules", "param,cmdlong,log",
+        "--default-modules", "param,cmdlong,log,wp",
         "--state-basedir", workdir,
         "--nowait",
     ]
@@ -35,6 +38,8 @@ def run(args):
         child.expect(r"Received (\d+) parameters", timeout=40)
         out["received"] = int(child.match.group(1))
         out["parameters_s"] = time.monotonic() - t0
+        if args.mission:
+            return fly_mission(child, args, out, t0)
         child.sendline("param show *")
         # The listing, until MAVProxy has been quiet for a second.
         child.expect(r"ADAPT_\w+\s+\S+")
@@ -54,13 +59,47 @@ def run(args):
         child.sendline("exit")
         child.close(force=True)
         transcript.close()
+        out["tlog"] = count_tlog(os.path.join(workdir, "mav.tlog"))
     return out
+
+
+def fly_mission(child, args, out, t0):
+    child.sendline(f"wp load {args.mission}")
+    child.expect(r"Sent all (\d+) waypoints", timeout=20)
+    out["sent"] = int(child.match.group(1))
+    out["loaded_s"] = time.monotonic() - t0
+    last = out["sent"] - 1
+    # MISSION_CURRENT reports each new current item ("waypoint N").
+    child.expect(rf"waypoint {last}\b", timeout=args.timeout)
+    out["last_current_s"] = time.monotonic() - t0
+    # The flight's end: the plant stops, the heartbeat drops its armed flag.
+    child.expect(r"DISARMED", timeout=args.timeout)
+    out["disarmed_s"] = time.monotonic() - t0
+    return out
+
+
+def count_tlog(path):
+    """Messages of a MAVProxy telemetry log, by type."""
+    from pymavlink import mavutil
+
+    counts = {}
+    if not os.path.exists(path):
+        return counts
+    log = mavutil.mavlink_connection(path)
+    while True:
+        m = log.recv_match()
+        if m is None:
+            break
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    return counts
 
 
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--port", type=int, required=True)
     p.add_argument("--out", required=True)
+    p.add_argument("--mission", help="a waypoint file (QGC WPL 110) to load with `wp load`")
+    p.add_argument("--timeout", type=float, default=240.0, help="how long the mission may take, s")
     args = p.parse_args()
     result = run(args)
     with open(args.out, "w") as f:

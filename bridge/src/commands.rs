@@ -238,6 +238,25 @@ impl SetpointWriter {
         self.attitude(phi, theta, now_ns)
     }
 
+    /// The profile in force from now on with the bank setpoint `phi` (a mission's guidance,
+    /// docs/runtime.md §11): the setpoint now with φ, then the profile's later points with φ
+    /// (a climb under way goes on). The controller shapes the step in φ itself.
+    pub fn steer(&mut self, phi: f64, now_ns: u64) -> Option<ReferenceProfile> {
+        let state = self.state?;
+        let t = state.header.sim_time_s;
+        let current = Setpoint { phi_rad: phi, ..self.setpoint_at(&state) };
+        let later: Vec<SetpointPoint> = match &self.profile {
+            Some(p) => p
+                .used()
+                .iter()
+                .filter(|q| q.time_s > t)
+                .map(|q| SetpointPoint { phi_rad: phi, ..*q })
+                .collect(),
+            None => Vec::new(),
+        };
+        self.publish(t, &current, &later, now_ns)
+    }
+
     /// A profile to bank `phi` and pitch `theta` at the configured attitude rate.
     fn attitude(&mut self, phi: f64, theta: f64, now_ns: u64) -> Outcome {
         let Some(state) = self.state else { return Outcome::Refused("no_plant") };

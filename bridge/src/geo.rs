@@ -16,13 +16,26 @@ const ECCENTRICITY_SQUARED: f64 = 6.694_379_990_14e-3;
 
 /// (latitude, longitude) in degrees of the NED point (north, east) m from `home`.
 pub fn latitude_longitude(home: &Home, north_m: f64, east_m: f64) -> (f64, f64) {
+    let (meridian, parallel) = radii(home);
+    let latitude = home.latitude_deg + (north_m / meridian).to_degrees();
+    let longitude = home.longitude_deg + (east_m / parallel).to_degrees();
+    (latitude, wrap_degrees(longitude))
+}
+
+/// The meridian radius of curvature at home, and the radius of its parallel (the prime
+/// vertical's times cos φ₀), m.
+fn radii(home: &Home) -> (f64, f64) {
     let phi = home.latitude_deg.to_radians();
     let w = (1.0 - ECCENTRICITY_SQUARED * phi.sin().powi(2)).sqrt();
-    let meridian = SEMI_MAJOR_M * (1.0 - ECCENTRICITY_SQUARED) / (w * w * w);
-    let prime_vertical = SEMI_MAJOR_M / w;
-    let latitude = home.latitude_deg + (north_m / meridian).to_degrees();
-    let longitude = home.longitude_deg + (east_m / (prime_vertical * phi.cos())).to_degrees();
-    (latitude, wrap_degrees(longitude))
+    (SEMI_MAJOR_M * (1.0 - ECCENTRICITY_SQUARED) / (w * w * w), SEMI_MAJOR_M / w * phi.cos())
+}
+
+/// The NED point (north, east) m from `home` of the latitude and longitude given in degrees:
+/// the inverse of [`latitude_longitude`].
+pub fn north_east(home: &Home, latitude_deg: f64, longitude_deg: f64) -> [f64; 2] {
+    let (meridian, parallel) = radii(home);
+    let east_deg = wrap_degrees(longitude_deg - home.longitude_deg);
+    [(latitude_deg - home.latitude_deg).to_radians() * meridian, east_deg.to_radians() * parallel]
 }
 
 /// A longitude in (−180°, 180°].
@@ -51,5 +64,15 @@ mod tests {
         let mid = Home { latitude_deg: 45.0, longitude_deg: 179.5, altitude_m: 0.0 };
         let (_, lon) = latitude_longitude(&mid, 0.0, 78_847.0);
         assert!((lon - (-179.5)).abs() < 1e-4, "wraps past the antimeridian: {lon}");
+    }
+
+    #[test]
+    fn north_east_inverts_latitude_longitude() {
+        let home = Home::default();
+        for (n, e) in [(0.0, 0.0), (40_000.0, -25_000.0), (-3.5, 12.25)] {
+            let (lat, lon) = latitude_longitude(&home, n, e);
+            let [n2, e2] = north_east(&home, lat, lon);
+            assert!((n2 - n).abs() < 1e-6 && (e2 - e).abs() < 1e-6, "{n} {e}: {n2} {e2}");
+        }
     }
 }

@@ -10,6 +10,7 @@
 pub mod commands;
 pub mod frames;
 pub mod geo;
+pub mod mission;
 pub mod parameters;
 pub mod process;
 pub mod telemetry;

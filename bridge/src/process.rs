@@ -34,6 +34,7 @@ use crate::commands::{Outcome, SetpointWriter};
 use crate::frames::{
     encode, encode_unknown_command_ack, Defects, FrameReader, Inbound, RawCommand, Received, Sender,
 };
+use crate::mission;
 use crate::parameters::{lookup, no_such_parameter, Store};
 use crate::telemetry::{self, FlightStatus, Snapshot, StreamKind};
 
@@ -196,6 +197,7 @@ struct Counters {
     answered: BTreeMap<&'static str, u64>,
     refused: BTreeMap<&'static str, u64>,
     profiles: u64,
+    waypoints_reached: u64,
     states: u64,
     bad_states: u64,
     datagrams: u64,
@@ -217,6 +219,10 @@ struct Bridge {
     parameters_out: services::Sender<schemas::wire::ParameterTable>,
     /// The live parameters.
     parameters: Store,
+    /// The mission and its guidance (docs/runtime.md §11).
+    mission: mission::Mission,
+    /// A mission upload under way.
+    upload: Option<mission::Upload>,
     /// The decimated streams, by [`StreamKind`].
     streams: [Stream; StreamKind::ALL.len()],
     heartbeat_hz: f64,
@@ -227,6 +233,8 @@ struct Bridge {
     /// What STATUSTEXT last announced: the controller in authority and its law, FAILSAFE.
     announced: (u32, Option<u32>, bool),
     last_state: Option<(Instant, f64)>,
+    /// The simulated time and track of the last valid state, for the mission's guidance.
+    track: Option<(f64, mission::Track)>,
     sequence: u8,
     frame: Vec<u8>,
     named: Vec<MavMessage>,
@@ -260,6 +268,8 @@ impl Bridge {
             reference_out: services::reference_sender(&node)?,
             parameters_out: services::parameters_sender(&node)?,
             parameters: Store::new(values),
+            mission: mission::Mission::default(),
+            upload: None,
             config,
             ranges,
             socket,
@@ -271,6 +281,7 @@ impl Bridge {
             authority: 0,
             announced: (0, None, false),
             last_state: None,
+            track: None,
             sequence: 0,
             frame: Vec::with_capacity(mavlink::consts::MAX_FRAME_SIZE),
             named: Vec::new(),
@@ -289,9 +300,15 @@ impl Bridge {
             self.take_status()?;
             self.announce();
             self.read_socket(&mut datagram)?;
+            self.retry_upload();
+            self.guide()?;
             if Instant::now() >= next_heartbeat {
                 let status = self.flight_status();
                 self.send(&telemetry::heartbeat(&status), self.gcs);
+                if !self.mission.items().is_empty() {
+                    let current = self.mission_current();
+                    self.send(&current, self.gcs);
+                }
                 let period = Duration::from_secs_f64(1.0 / self.heartbeat_hz);
                 next_heartbeat += period;
                 if next_heartbeat < Instant::now() {
@@ -322,6 +339,9 @@ impl Bridge {
             self.status.flags = s.flags;
             self.authority = s.authority_controller;
             self.writer.observe_state(&s);
+            let [vn, ve, _] = telemetry::velocity_ned(&s);
+            let position = [s.position_ned_m[0], s.position_ned_m[1]];
+            self.track = Some((t, mission::Track { position, velocity: [vn, ve], altitude_m: s.altitude_m }));
             self.send_telemetry(&s, t);
         }
         Ok(())
@@ -377,6 +397,13 @@ impl Bridge {
         if self.last_state.is_none() || now == self.announced || (now.0 != 0 && now.1.is_none() && !failsafe)
         {
             return;
+        }
+        if let (id, Some(code), _) = now {
+            if id != 0 {
+                // CTRL_LAW reads as the law in authority after a handover (a `gtm swap`, a
+                // restarted controller, or the change CTRL_LAW itself asked for).
+                self.parameters.follow(schemas::parameters::CTRL_LAW, f64::from(code));
+            }
         }
         let law = |code: Option<u32>| {
             code.and_then(|c| Law::ALL.iter().find(|l| l.code() == c)).map_or("unknown law", |l| l.name())
@@ -490,7 +517,6 @@ impl Bridge {
     /// mission protocol (the bridge holds no mission: an empty list, uploads refused). True
     /// when the message was one of these.
     fn answer(&mut self, message: &MavMessage, requester: (u8, u8), to: SocketAddr) -> bool {
-        let reply = |m: MavMessage| vec![m];
         let (command, result, replies) = match message {
             MavMessage::COMMAND_LONG(c) if self.for_us(c.target_system, c.target_component) => {
                 let Some(answer) = self.request(c) else { return false };
@@ -499,19 +525,8 @@ impl Bridge {
                     Err(result) => (Some(c.command), result, Vec::new()),
                 }
             }
-            MavMessage::MISSION_REQUEST_LIST(r) if self.for_us(r.target_system, r.target_component) => {
-                let count = MISSION_COUNT_DATA {
-                    count: 0,
-                    target_system: requester.0,
-                    target_component: requester.1,
-                    mission_type: r.mission_type,
-                    ..MISSION_COUNT_DATA::default()
-                };
-                (None, MavResult::MAV_RESULT_ACCEPTED, reply(MavMessage::MISSION_COUNT(count)))
-            }
-            MavMessage::MISSION_COUNT(c) if self.for_us(c.target_system, c.target_component) => {
-                let ack = mission_ack(requester, c.mission_type, MavMissionResult::MAV_MISSION_UNSUPPORTED);
-                (None, MavResult::MAV_RESULT_ACCEPTED, reply(ack))
+            m if mission_target(m).is_some_and(|(s, c)| self.for_us(s, c)) => {
+                (None, MavResult::MAV_RESULT_ACCEPTED, self.mission_reply(m, requester, to))
             }
             MavMessage::PARAM_REQUEST_LIST(r) if self.for_us(r.target_system, r.target_component) => {
                 let all = (0..schemas::parameters::TABLE.len()).map(|k| self.parameters.param_value(k));
@@ -536,10 +551,6 @@ impl Bridge {
                 };
                 (None, MavResult::MAV_RESULT_ACCEPTED, vec![reply])
             }
-            MavMessage::MISSION_CLEAR_ALL(c) if self.for_us(c.target_system, c.target_component) => {
-                let ack = mission_ack(requester, c.mission_type, MavMissionResult::MAV_MISSION_ACCEPTED);
-                (None, MavResult::MAV_RESULT_ACCEPTED, reply(ack))
-            }
             _ => return false,
         };
         if let Some(command) = command {
@@ -551,6 +562,212 @@ impl Bridge {
             self.send(m, to);
         }
         true
+    }
+
+    /// The mission protocol (docs/runtime.md §11): the replies to `m` from `requester`.
+    // MISSION_REQUEST, MISSION_ITEM and MISSION_SET_CURRENT are deprecated but still what
+    // MAVProxy's `wp` module and older ground stations send: they are answered in kind.
+    #[allow(deprecated)]
+    fn mission_reply(&mut self, m: &MavMessage, requester: (u8, u8), to: SocketAddr) -> Vec<MavMessage> {
+        use mavlink::dialects::common::MavMissionType;
+        let ours = |t: MavMissionType| t == MavMissionType::MAV_MISSION_TYPE_MISSION;
+        let ack = |t, result| vec![mission_ack(requester, t, result)];
+        match m {
+            MavMessage::MISSION_REQUEST_LIST(r) => {
+                let count = if ours(r.mission_type) { self.mission.items().len() as u16 } else { 0 };
+                vec![MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count,
+                    target_system: requester.0,
+                    target_component: requester.1,
+                    mission_type: r.mission_type,
+                    opaque_id: if ours(r.mission_type) { self.mission.id } else { 0 },
+                })]
+            }
+            MavMessage::MISSION_REQUEST_INT(r) => self.mission_item(r.seq, requester, true),
+            MavMessage::MISSION_REQUEST(r) => self.mission_item(r.seq, requester, false),
+            MavMessage::MISSION_COUNT(c) if !ours(c.mission_type) => {
+                ack(c.mission_type, MavMissionResult::MAV_MISSION_UNSUPPORTED)
+            }
+            MavMessage::MISSION_COUNT(c) if usize::from(c.count) > mission::MAX_ITEMS => {
+                ack(c.mission_type, MavMissionResult::MAV_MISSION_NO_SPACE)
+            }
+            MavMessage::MISSION_COUNT(c) if c.count == 0 => {
+                self.upload = None;
+                self.mission.replace(Vec::new());
+                ack(c.mission_type, MavMissionResult::MAV_MISSION_ACCEPTED)
+            }
+            MavMessage::MISSION_COUNT(c) => {
+                self.upload = Some(mission::Upload {
+                    count: c.count,
+                    items: Vec::with_capacity(usize::from(c.count)),
+                    requester,
+                    to,
+                    asked_at: Instant::now(),
+                    tries: 1,
+                });
+                vec![item_request(0, requester)]
+            }
+            MavMessage::MISSION_ITEM_INT(item) => self.mission_upload(item),
+            MavMessage::MISSION_ITEM(item) => self.mission_upload(&item_int(item)),
+            MavMessage::MISSION_CLEAR_ALL(c) => {
+                if ours(c.mission_type) {
+                    self.upload = None;
+                    self.mission.replace(Vec::new());
+                }
+                ack(c.mission_type, MavMissionResult::MAV_MISSION_ACCEPTED)
+            }
+            MavMessage::MISSION_SET_CURRENT(c) => {
+                if self.mission.start(usize::from(c.seq)) {
+                    vec![self.mission_current()]
+                } else {
+                    ack(
+                        MavMissionType::MAV_MISSION_TYPE_MISSION,
+                        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                    )
+                }
+            }
+            // The ground station's acknowledgement of a download: nothing to answer.
+            _ => Vec::new(),
+        }
+    }
+
+    /// Item `seq` of the mission, as MISSION_ITEM_INT (or the legacy MISSION_ITEM).
+    #[allow(deprecated)]
+    fn mission_item(&self, seq: u16, requester: (u8, u8), int: bool) -> Vec<MavMessage> {
+        use mavlink::dialects::common::MavMissionType;
+        let Some(item) = self.mission.items().get(usize::from(seq)) else {
+            return vec![mission_ack(
+                requester,
+                MavMissionType::MAV_MISSION_TYPE_MISSION,
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+            )];
+        };
+        let current = self.mission.running() && self.mission.current() == usize::from(seq);
+        let m = item.to_message(seq, current, requester);
+        vec![if int { MavMessage::MISSION_ITEM_INT(m) } else { MavMessage::MISSION_ITEM(item_float(&m)) }]
+    }
+
+    /// An uploaded item: the next one asked for, or the mission taken (acknowledged and flown
+    /// at once), or the upload refused.
+    fn mission_upload(&mut self, m: &mavlink::dialects::common::MISSION_ITEM_INT_DATA) -> Vec<MavMessage> {
+        use mavlink::dialects::common::MavMissionType;
+        let Some(upload) = self.upload.as_mut() else { return Vec::new() };
+        let (requester, expected) = (upload.requester, upload.items.len() as u16);
+        if m.seq != expected {
+            // A repeat or one out of order: ask again for the one expected.
+            return vec![item_request(expected, requester)];
+        }
+        let item = match mission::Item::of(m) {
+            Ok(item) => item,
+            Err(result) => {
+                self.upload = None;
+                return vec![mission_ack(requester, MavMissionType::MAV_MISSION_TYPE_MISSION, result)];
+            }
+        };
+        upload.items.push(item);
+        if upload.items.len() < usize::from(upload.count) {
+            upload.asked_at = Instant::now();
+            upload.tries = 1;
+            return vec![item_request(expected + 1, requester)];
+        }
+        let items = std::mem::take(&mut upload.items);
+        self.upload = None;
+        self.mission.replace(items);
+        vec![
+            mission_ack(
+                requester,
+                MavMissionType::MAV_MISSION_TYPE_MISSION,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+            ),
+            self.mission_current(),
+        ]
+    }
+
+    /// An upload waiting too long for an item asks for it again, and gives up after
+    /// [`mission::UPLOAD_TRIES`] requests.
+    fn retry_upload(&mut self) {
+        let Some(upload) = self.upload.as_mut() else { return };
+        if upload.asked_at.elapsed() < mission::UPLOAD_RETRY {
+            return;
+        }
+        if upload.tries >= mission::UPLOAD_TRIES {
+            self.upload = None;
+            return;
+        }
+        upload.tries += 1;
+        upload.asked_at = Instant::now();
+        let (request, to) = (item_request(upload.items.len() as u16, upload.requester), upload.to);
+        self.send(&request, to);
+    }
+
+    /// MISSION_CURRENT: the item flown, the mission's size and state.
+    fn mission_current(&self) -> MavMessage {
+        use mavlink::dialects::common::{MissionState, MISSION_CURRENT_DATA};
+        let items = self.mission.items().len();
+        let state = match (items, self.mission.running()) {
+            (0, _) => MissionState::MISSION_STATE_NO_MISSION,
+            (_, true) => MissionState::MISSION_STATE_ACTIVE,
+            (_, false) => MissionState::MISSION_STATE_COMPLETE,
+        };
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: self.mission.current() as u16,
+            total: items as u16,
+            mission_state: state,
+            mission_id: self.mission.id,
+            ..MISSION_CURRENT_DATA::default()
+        })
+    }
+
+    /// Guidance on the last state: the mission's steering as setpoint changes, and its progress
+    /// reported to the ground station. Run on every pass of the loop, it steers at once when
+    /// a mission is loaded or started (a lockstep controller may be waiting for that first
+    /// reference) and then at [`mission::GUIDANCE_HZ`] of simulated time.
+    fn guide(&mut self) -> Result<(), BridgeError> {
+        let Some((t, track)) = self.track else { return Ok(()) };
+        let Some(steering) = self.mission.update(t, &track, &self.config.home) else {
+            return Ok(());
+        };
+        let now = monotonic_ns();
+        let change = |command, param1: f64, param2: f64| {
+            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                command,
+                param1: param1 as f32,
+                param2: param2 as f32,
+                target_system: self.config.system_id,
+                target_component: 1,
+                ..COMMAND_LONG_DATA::default()
+            })
+        };
+        let mut changes = Vec::new();
+        if let Some(v) = steering.airspeed_m_s {
+            changes.push(change(MavCmd::MAV_CMD_DO_CHANGE_SPEED, 0.0, v));
+        }
+        if let Some(h) = steering.altitude_m {
+            changes.push(change(MavCmd::MAV_CMD_DO_CHANGE_ALTITUDE, h, 0.0));
+        }
+        for c in &changes {
+            if let Outcome::Profile(profile, _) = self.writer.handle(c, now) {
+                self.reference_out.send(&profile)?;
+                self.counters.profiles += 1;
+            }
+        }
+        if let Some(profile) = steering.bank_rad.and_then(|phi| self.writer.steer(phi, now)) {
+            self.reference_out.send(&profile)?;
+            self.counters.profiles += 1;
+        }
+        for seq in steering.reached.into_iter().flatten() {
+            let reached =
+                MavMessage::MISSION_ITEM_REACHED(mavlink::dialects::common::MISSION_ITEM_REACHED_DATA {
+                    seq,
+                });
+            self.send(&reached, self.gcs);
+            self.counters.waypoints_reached += 1;
+        }
+        if steering.current_changed {
+            let current = self.mission_current();
+            self.send(&current, self.gcs);
+        }
+        Ok(())
     }
 
     /// A ground station's set of parameter `k`: the bridge applies its own, the table goes to
@@ -608,6 +825,12 @@ impl Bridge {
                 self.set_interval(c.param1, c.param2).map(|()| Vec::new())
             }
             MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => Ok(vec![self.interval_of(c.param1)]),
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT | MavCmd::MAV_CMD_MISSION_START => {
+                match message_id(c.param1) {
+                    Some(seq) if self.mission.start(seq as usize) => Ok(vec![self.mission_current()]),
+                    _ => Err(MavResult::MAV_RESULT_DENIED),
+                }
+            }
             _ => return None,
         })
     }
@@ -655,6 +878,9 @@ impl Bridge {
             i if i.is_finite() && i > 0.0 && 1e6 / f64::from(i) <= limit => 1e6 / f64::from(i),
             _ => return Err(MavResult::MAV_RESULT_DENIED),
         };
+        if heartbeat && rate < schemas::config::MIN_HEARTBEAT_HZ {
+            return Err(MavResult::MAV_RESULT_DENIED);
+        }
         use schemas::parameters::{SR_HEARTBEAT, SR_STREAMS};
         match kind {
             Some(k) if !heartbeat => {
@@ -756,6 +982,8 @@ impl Bridge {
             refused: named(&c.refused),
             profiles_published: c.profiles,
             parameter_sets: self.parameters.log().to_vec(),
+            mission_items: self.mission.items().len() as u64,
+            waypoints_reached: c.waypoints_reached,
             cpu: schemas::timing::cpu_usage().share(self.started.elapsed().as_secs_f64()),
         }
     }
@@ -799,4 +1027,74 @@ fn mission_ack(
         mission_type,
         ..MISSION_ACK_DATA::default()
     })
+}
+
+/// The target of a mission-protocol message (None for another message).
+#[allow(deprecated)]
+fn mission_target(m: &MavMessage) -> Option<(u8, u8)> {
+    Some(match m {
+        MavMessage::MISSION_REQUEST_LIST(r) => (r.target_system, r.target_component),
+        MavMessage::MISSION_REQUEST_INT(r) => (r.target_system, r.target_component),
+        MavMessage::MISSION_REQUEST(r) => (r.target_system, r.target_component),
+        MavMessage::MISSION_COUNT(c) => (c.target_system, c.target_component),
+        MavMessage::MISSION_ITEM_INT(i) => (i.target_system, i.target_component),
+        MavMessage::MISSION_ITEM(i) => (i.target_system, i.target_component),
+        MavMessage::MISSION_CLEAR_ALL(c) => (c.target_system, c.target_component),
+        MavMessage::MISSION_SET_CURRENT(c) => (c.target_system, c.target_component),
+        MavMessage::MISSION_ACK(a) => (a.target_system, a.target_component),
+        _ => return None,
+    })
+}
+
+/// MISSION_REQUEST_INT of item `seq` from `requester`.
+fn item_request(seq: u16, requester: (u8, u8)) -> MavMessage {
+    MavMessage::MISSION_REQUEST_INT(mavlink::dialects::common::MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: requester.0,
+        target_component: requester.1,
+        ..Default::default()
+    })
+}
+
+/// MISSION_ITEM and MISSION_ITEM_INT carry the same fields, the latitude `x` and longitude
+/// `y` in degrees as floats in one and as 1e7 integers in the other: item `$m` as a `$to`
+/// with the position `$x`, `$y`.
+macro_rules! mission_item_as {
+    ($to:ident, $m:expr, $x:expr, $y:expr) => {
+        mavlink::dialects::common::$to {
+            param1: $m.param1,
+            param2: $m.param2,
+            param3: $m.param3,
+            param4: $m.param4,
+            x: $x,
+            y: $y,
+            z: $m.z,
+            seq: $m.seq,
+            command: $m.command,
+            target_system: $m.target_system,
+            target_component: $m.target_component,
+            frame: $m.frame,
+            current: $m.current,
+            autocontinue: $m.autocontinue,
+            mission_type: $m.mission_type,
+        }
+    };
+}
+
+/// A legacy MISSION_ITEM (degrees as floats) as MISSION_ITEM_INT.
+#[allow(deprecated)]
+fn item_int(
+    m: &mavlink::dialects::common::MISSION_ITEM_DATA,
+) -> mavlink::dialects::common::MISSION_ITEM_INT_DATA {
+    let degrees =
+        |v: f32| (f64::from(v) * 1e7).round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
+    mission_item_as!(MISSION_ITEM_INT_DATA, m, degrees(m.x), degrees(m.y))
+}
+
+/// MISSION_ITEM_INT as the legacy MISSION_ITEM.
+#[allow(deprecated)]
+fn item_float(
+    m: &mavlink::dialects::common::MISSION_ITEM_INT_DATA,
+) -> mavlink::dialects::common::MISSION_ITEM_DATA {
+    mission_item_as!(MISSION_ITEM_DATA, m, (f64::from(m.x) * 1e-7) as f32, (f64::from(m.y) * 1e-7) as f32)
 }

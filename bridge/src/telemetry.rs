@@ -281,9 +281,11 @@ pub fn gps_raw_int(s: &PlantState, home: &Home) -> MavMessage {
 }
 
 /// What the bridge can do, as AUTOPILOT_VERSION says: MAVLink 2, COMMAND_INT,
-/// SET_ATTITUDE_TARGET, and the parameter protocol with whole numbers cast to floats.
+/// SET_ATTITUDE_TARGET, the mission protocol with integer positions (MISSION_ITEM_INT), and
+/// the parameter protocol with whole numbers cast to floats.
 pub const CAPABILITIES: MavProtocolCapability = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
     .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+    .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT)
     .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
     .union(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST);
 

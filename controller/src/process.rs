@@ -154,7 +154,8 @@ pub struct ControllerReport {
     pub wall_s: f64,
     /// Times it was found preempted while it polled for a state and blocked instead for a while.
     pub poll_back_offs: u64,
-    /// The adaptive parameters a ground station set, as applied (docs/runtime.md §10).
+    /// The adaptive parameters and the law a ground station set, as applied (docs/runtime.md
+    /// §10).
     pub parameter_changes: Vec<ParameterChange>,
     /// Parameter tables refused by their check.
     pub bad_parameters: u64,
@@ -364,6 +365,7 @@ fn answer(
     let mut hold = start_bumpless(law, &first, profile.as_ref())
         .map_err(|e| ControllerError::Setup(format!("bumpless start: {e}")))?;
     let mut state = first;
+    let mut law_change = LawChange { since_ns: monotonic_ns(), seen: None, successor: None };
     let mut last_command = Controls::from_array(first.applied_controls);
     let mut sequence = 0u64;
     let silence = Duration::from_secs_f64(args.connect_timeout);
@@ -373,7 +375,9 @@ fn answer(
         if state.deadline_ns > 0 {
             report.state_age.record(received_ns.saturating_sub(state.deadline_ns));
         }
-        take_parameters(&ports, law, &mut report, state.header.sim_time_s)?;
+        let table = take_parameters(&ports, law, &mut report, state.header.sim_time_s)?;
+        let holder = state.authority_controller == id && state.authority_epoch == epoch;
+        law_change.take(args, table.as_ref(), law.law(), holder, &mut report, state.header.sim_time_s);
         if let Some(p) = take_profile(&ports, &mut report)? {
             // Several publishers (gtm fly, the MAVLink bridge): the latest sent is in force.
             if profile.is_none_or(|current| p.header.sent_ns >= current.header.sent_ns) {
@@ -522,17 +526,26 @@ fn settings(c: &AdaptiveConfig) -> [f64; 4] {
 }
 
 /// Applies the adaptive law's parameters of the newest valid table that a ground station set
-/// and that differ from those in force, recording each change at `t`.
+/// and that differ from those in force, recording each change at `t`. Returns that table.
 fn take_parameters(
     ports: &Ports,
     law: &mut FlightLaw,
     report: &mut ControllerReport,
     t: f64,
-) -> Result<(), ControllerError> {
-    use schemas::parameters::{ADAPT_GAMMA, TABLE};
+) -> Result<Option<ParameterTable>, ControllerError> {
     let (newest, refused) = services::newest_parameters(&ports.parameters)?;
     report.bad_parameters += refused;
-    let (Some(table), Some(config)) = (newest, law.adaptive_config()) else { return Ok(()) };
+    if let Some(table) = &newest {
+        retune(table, law, report, t);
+    }
+    Ok(newest)
+}
+
+/// The adaptive settings of `table` that a ground station set, applied to `law` (an
+/// adaptive one) when they differ from those in force.
+fn retune(table: &ParameterTable, law: &mut FlightLaw, report: &mut ControllerReport, t: f64) {
+    use schemas::parameters::{ADAPT_GAMMA, TABLE};
+    let Some(config) = law.adaptive_config() else { return };
     let current = settings(&config);
     let mut wanted = current;
     for (k, value) in wanted.iter_mut().enumerate() {
@@ -541,7 +554,7 @@ fn take_parameters(
         }
     }
     if wanted == current {
-        return Ok(());
+        return;
     }
     let [gamma, nu, theta_max, filter_hz] = wanted;
     let retuned = AdaptiveConfig { gamma, nu, theta_max, filter_hz };
@@ -555,7 +568,114 @@ fn take_parameters(
             refused: refused.clone(),
         });
     }
-    Ok(())
+}
+
+/// A change of the control law asked through CTRL_LAW (docs/runtime.md §10): the controller
+/// in authority starts a successor with that law, which takes over bumpless as a
+/// `gtm swap` controller does (§5); this one then sees the new holder and stops.
+#[derive(Debug)]
+struct LawChange {
+    /// When this controller started answering (CLOCK_MONOTONIC ns): a law asked for before
+    /// is not a change for it to make (it may be the successor started for it, or a
+    /// `gtm swap` controller started since).
+    since_ns: u64,
+    /// The sequence of the newest parameter table seen.
+    seen: Option<u64>,
+    /// The successor started and its law, until it takes over or ends.
+    successor: Option<(std::process::Child, Law)>,
+}
+
+impl LawChange {
+    /// Looks at `table` (the newest parameter table, if one arrived) with the law in force
+    /// `current`; starts the successor when a ground station's latest set asks this
+    /// controller, the holder, for another law, and records a successor that ended before
+    /// taking over.
+    fn take(
+        &mut self,
+        args: &ControllerArgs,
+        table: Option<&ParameterTable>,
+        current: Law,
+        holder: bool,
+        report: &mut ControllerReport,
+        t: f64,
+    ) {
+        use schemas::parameters::{law, CTRL_LAW};
+        self.reap(holder, report, t);
+        let Some(table) = table else { return };
+        if self.seen.is_some_and(|s| table.header.sequence <= s) {
+            return;
+        }
+        self.seen = Some(table.header.sequence);
+        let asked = table.values[CTRL_LAW];
+        let changed = table.changed as usize == CTRL_LAW && table.is_set(CTRL_LAW);
+        let Some(wanted) = law(asked) else { return };
+        let before = table.header.sent_ns < self.since_ns;
+        if before || !changed || !holder || wanted == current || self.successor.is_some() {
+            return;
+        }
+        let refused = match start_successor(args, wanted) {
+            Ok(child) => {
+                if !args.common.quiet {
+                    eprintln!(
+                        "gtm-controller: CTRL_LAW {}: controller {} started to take over at t = {t:.3} s",
+                        wanted.name(),
+                        child.id()
+                    );
+                }
+                self.successor = Some((child, wanted));
+                None
+            }
+            Err(e) => Some(format!("CTRL_LAW {}: the controller did not start: {e}", wanted.name())),
+        };
+        report.parameter_changes.push(ParameterChange {
+            name: "CTRL_LAW".into(),
+            value: asked,
+            sim_time_s: t,
+            refused,
+        });
+    }
+
+    /// A successor that ended while this controller still holds authority did not take over:
+    /// recorded as the change refused.
+    fn reap(&mut self, holder: bool, report: &mut ControllerReport, t: f64) {
+        let Some((child, wanted)) = self.successor.as_mut() else { return };
+        if !holder {
+            return;
+        }
+        let Ok(Some(status)) = child.try_wait() else { return };
+        report.parameter_changes.push(ParameterChange {
+            name: "CTRL_LAW".into(),
+            value: f64::from(wanted.code()),
+            sim_time_s: t,
+            refused: Some(format!("the {} controller ended ({status}) before taking over", wanted.name())),
+        });
+        self.successor = None;
+    }
+}
+
+/// Starts `gtm-controller` (this executable) with `law` in this controller's domain, with its
+/// scenario, model order and settings, writing to `<out>/ctrl-law-<law>/`.
+fn start_successor(args: &ControllerArgs, law: Law) -> std::io::Result<std::process::Child> {
+    let mut c = std::process::Command::new(std::env::current_exe()?);
+    c.args(["--prefix", &args.common.prefix, "--law", law.name(), "--reference-wait", "1"]);
+    c.args(["--connect-timeout", &args.connect_timeout.to_string()]);
+    c.args(["--log-every", &args.log_every.to_string()]);
+    if let Some(s) = &args.common.scenario {
+        c.arg("--scenario").arg(s);
+    }
+    if let Some(o) = &args.common.out {
+        c.arg("--out").arg(o.join(format!("ctrl-law-{}", law.name())));
+    }
+    if let Some(n) = args.n {
+        c.args(["--n", &n.to_string()]);
+    }
+    if let Some(p) = args.rt_priority {
+        c.args(["--rt-priority", &p.to_string()]);
+    }
+    if args.common.quiet {
+        c.arg("--quiet");
+    }
+    c.spawn()
 }
 
 /// The next state a controller expects: newer than the one it answered and, in real time,

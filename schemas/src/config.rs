@@ -368,6 +368,10 @@ impl Default for Home {
     }
 }
 
+/// The slowest heartbeat, Hz (one every 10 s: ground stations call a vehicle lost after
+/// a few seconds of silence already).
+pub const MIN_HEARTBEAT_HZ: f64 = 0.1;
+
 /// `[bridge.rates]`: telemetry rates, Hz of simulated time (decimated from the plant's
 /// stream; 0 turns a message off). The heartbeat is in wall-clock time.
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
@@ -506,7 +510,7 @@ impl BridgeConfig {
         if !(h.altitude_m.is_finite() && (-500.0..=10_000.0).contains(&h.altitude_m)) {
             return Err(refuse("bridge.home.altitude_m", format!("{}: must be -500 to 10000", h.altitude_m)));
         }
-        positive("bridge.rates.heartbeat_hz", self.rates.heartbeat_hz, 10.0)?;
+        within("bridge.rates.heartbeat_hz", self.rates.heartbeat_hz, MIN_HEARTBEAT_HZ, 10.0)?;
         for (field, rate) in self.rates.streams() {
             if !(rate.is_finite() && (0.0..=1000.0).contains(&rate)) {
                 return Err(refuse(&format!("bridge.rates.{field}"), format!("{rate}: must be 0 to 1000")));

@@ -56,24 +56,36 @@ pub const ADAPT_NU: usize = 1;
 pub const ADAPT_BOUND: usize = 2;
 /// The adaptive law's input filter.
 pub const ADAPT_FILT_HZ: usize = 3;
+/// The control law in authority, by its code ([`crate::config::Law::code`]).
+pub const CTRL_LAW: usize = 4;
 /// The plant's FAILSAFE timeout.
-pub const FS_TIMEOUT: usize = 4;
+pub const FS_TIMEOUT: usize = 5;
 /// What the plant holds in FAILSAFE.
-pub const FS_HOLD: usize = 5;
+pub const FS_HOLD: usize = 6;
 /// The first setpoint limit (θ min, θ max, |φ| max, airspeed min and max, altitude min and
 /// max follow).
-pub const SP_THETA_MIN: usize = 6;
+pub const SP_THETA_MIN: usize = 7;
 /// The heartbeat's rate.
-pub const SR_HEARTBEAT: usize = 13;
+pub const SR_HEARTBEAT: usize = 14;
 /// The first decimated stream's rate (in `BridgeRates::streams` order).
-pub const SR_STREAMS: usize = 14;
+pub const SR_STREAMS: usize = 15;
 
 /// Every parameter, in index order (the protocol's `param_index`).
-pub const TABLE: [Parameter; 23] = [
+pub const TABLE: [Parameter; 24] = [
     positive("ADAPT_GAMMA", Owner::Controller, 1e6, "adaptation rate Γ = γ I, 1/s"),
     real("ADAPT_NU", Owner::Controller, 0.0, 100.0, "OCM modification ν (the mrac law runs with 0)"),
     positive("ADAPT_BOUND", Owner::Controller, 1e3, "projection bound of each column of Θ"),
     positive("ADAPT_FILT_HZ", Owner::Controller, 100.0, "corner of the adaptive law's input filter, Hz"),
+    Parameter {
+        name: "CTRL_LAW",
+        owner: Owner::Controller,
+        min: 1.0,
+        max: 3.0,
+        above_min: false,
+        integer: true,
+        description: "control law 1: baseline, 2: mrac, 3: ocm; a change starts a controller \
+                      with that law, which takes over bumpless as with gtm swap",
+    },
     positive("FS_TIMEOUT", Owner::Plant, 10.0, "FAILSAFE after this long without a valid command, s"),
     Parameter {
         name: "FS_HOLD",
@@ -127,7 +139,13 @@ pub const TABLE: [Parameter; 23] = [
         SETPOINT_LIMITS[3].2,
         "highest altitude setpoint, m",
     ),
-    positive("SR_HEARTBEAT", Owner::Bridge, 10.0, "HEARTBEAT rate, Hz of wall-clock time"),
+    real(
+        "SR_HEARTBEAT",
+        Owner::Bridge,
+        crate::config::MIN_HEARTBEAT_HZ,
+        10.0,
+        "HEARTBEAT rate, Hz of wall-clock time",
+    ),
     real("SR_SYS_STATUS", Owner::Bridge, 0.0, 1000.0, "SYS_STATUS rate, Hz (0: off)"),
     real("SR_ATTITUDE", Owner::Bridge, 0.0, 1000.0, "ATTITUDE rate, Hz (0: off)"),
     real("SR_GLOBAL_POS", Owner::Bridge, 0.0, 1000.0, "GLOBAL_POSITION_INT rate, Hz (0: off)"),
@@ -174,6 +192,7 @@ pub fn initial_values(sections: &ProcessSections) -> [f64; TABLE.len()] {
         a.nu,
         a.theta_max,
         a.filter_hz,
+        f64::from(sections.controller.law.code()),
         p.failsafe_timeout_s,
         hold,
     ]);
@@ -211,6 +230,11 @@ pub fn check_values(values: &[f64]) -> Result<(), String> {
     Ok(())
 }
 
+/// The law a value of CTRL_LAW means (none for a value that is no law's code).
+pub fn law(value: f64) -> Option<crate::config::Law> {
+    crate::config::Law::ALL.into_iter().find(|l| f64::from(l.code()) == value)
+}
+
 /// The FAILSAFE hold a value of FS_HOLD means.
 pub fn failsafe_hold(value: f64) -> FailsafeHold {
     if value >= 0.5 {
@@ -243,7 +267,15 @@ mod tests {
         assert!(TABLE[ADAPT_GAMMA].check(0.0).unwrap_err().contains("ADAPT_GAMMA"));
         assert!(TABLE[ADAPT_GAMMA].check(f64::NAN).is_err());
         assert!(TABLE[FS_HOLD].check(0.5).unwrap_err().contains("whole"));
+        assert!(TABLE[CTRL_LAW].check(4.0).is_err() && TABLE[CTRL_LAW].check(2.5).is_err());
+        assert_eq!(law(3.0), Some(crate::config::Law::Ocm));
+        assert_eq!(
+            law(initial_values(&ProcessSections::default())[CTRL_LAW]),
+            Some(crate::config::Law::Baseline)
+        );
         assert!(TABLE[ADAPT_NU].check(0.0).is_ok());
+        // A heartbeat so slow that its period overflows a Duration is refused.
+        assert!(TABLE[SR_HEARTBEAT].check(1e-40).unwrap_err().contains("SR_HEARTBEAT"));
         let mut values = initial_values(&ProcessSections::default());
         values[SP_THETA_MIN] = values[SP_THETA_MIN + 1];
         assert!(check_values(&values).unwrap_err().contains("SP_THETA_MIN"));

@@ -110,7 +110,9 @@ pub struct FailsafeRecord {
 pub struct ParameterChange {
     /// The parameter's name (`ADAPT_GAMMA`, …).
     pub name: String,
-    /// The value asked for, or applied.
+    /// The value asked for, or applied (`null` when it was not a finite number: the refusal
+    /// says what it was).
+    #[serde(with = "real")]
     pub value: f64,
     /// Simulated time of the set (the latest state's), s.
     pub sim_time_s: f64,
@@ -442,6 +444,10 @@ pub struct BridgeSummary {
     pub profiles_published: u64,
     /// Every parameter set asked for (PARAM_SET), taken or refused.
     pub parameter_sets: Vec<ParameterChange>,
+    /// Items of the mission held at the end.
+    pub mission_items: u64,
+    /// Mission waypoints reached (MISSION_ITEM_REACHED sent).
+    pub waypoints_reached: u64,
     /// CPU time.
     pub cpu: CpuShare,
 }
