@@ -1,7 +1,7 @@
 //! Canonical sample models, shared by tests, benchmarks and documentation (after
 //! AeroBeams.jl's SampleModels).
 
-use crate::data::{AeroData, AircraftData, ComponentData, DataError, Section};
+use crate::data::{AircraftData, ComponentData, DataError, Section};
 
 /// The notional full-scale GTM shipped with the project (docs/model.md §11).
 pub fn gtm() -> Result<AircraftData, DataError> {
@@ -55,6 +55,7 @@ pub fn uniform_beam(beam: &UniformBeam) -> AircraftData {
         ei: beam.ei,
         gj: beam.gj,
         chord: None,
+        cg_aft_of_ea: 0.0,
     };
     AircraftData {
         name: "uniform clamped beam".into(),
@@ -74,48 +75,32 @@ pub fn uniform_beam(beam: &UniformBeam) -> AircraftData {
     }
 }
 
-/// The Goland wing (Goland 1945, as used across aeroelasticity benchmarks): a uniform
-/// cantilever, L = 6.096 m, c = 1.8288 m, elastic axis at 33 % chord (aerodynamic centre
-/// 0.08 c ahead of it), m = 35.71 kg/m, I_α = 8.64 kg m, EI = 9.77e6 N m², GJ = 0.987e6 N m²,
-/// c_lα = 2π, laid along body y without sweep. Build it with `Support::Clamped`.
+/// The Goland wing (Goland 1945, as used across aeroelasticity benchmarks; `data/goland_wing.json`):
+/// a uniform cantilever, L = 6.096 m, c = 1.8288 m, elastic axis at 33 % chord, centre of
+/// mass at 43 % (0.10 c aft of the axis), aerodynamic centre at the quarter chord (0.08 c
+/// ahead of the axis), m = 35.71 kg/m, I_α = 8.64 kg m about the elastic axis,
+/// EI = 9.77e6 N m², GJ = 0.988e6 N m², c_lα = 2π, laid along body y without sweep. Build it
+/// with `Support::Clamped`.
 pub fn goland() -> AircraftData {
-    let row = |x: f64| Section {
-        x,
-        m: 35.71,
-        ix: 8.64,
-        iy: 0.0,
-        iz: 0.0,
-        ei: 9.77e6,
-        gj: 0.987e6,
-        chord: Some(GOLAND_CHORD_M),
-    };
-    AircraftData {
-        name: "Goland wing".into(),
-        units: Some("SI".into()),
-        flight_condition: None,
-        components: vec![ComponentData {
-            name: "wing".into(),
-            parent: None,
-            station: 0.0,
-            root: [0.0; 3],
-            euler_deg: [0.0, 0.0, 90.0],
-            length: GOLAND_SPAN_M,
-            sections: vec![row(0.0), row(1.0)],
-            lumped: Vec::new(),
-            aero: Some(AeroData {
-                cl_alpha: 2.0 * std::f64::consts::PI,
-                cl0: 0.0,
-                cd0: 0.0,
-                cd_alpha: 0.0,
-                incidence: 0.0,
-                ac_ahead_of_ea: GOLAND_AC_AHEAD_OF_EA,
-                strips_from: 0.0,
-                surfaces: Vec::new(),
-                lift_factor: Vec::new(),
-            }),
-        }],
-    }
+    AircraftData::from_json_str(GOLAND_JSON, "data/goland_wing.json")
+        .expect("the shipped Goland wing is valid")
 }
+
+/// The high-aspect-ratio wing of Patil, Hodges and Cesnik (2001; `data/hale_wing.json`): a
+/// uniform cantilever, L = 16 m, c = 1 m, elastic axis and centre of mass at 50 % chord
+/// (aerodynamic centre 0.25 c ahead of them), m = 0.75 kg/m, I = 0.1 kg m, EI (flapwise)
+/// = 2e4 N m², GJ = 1e4 N m², c_lα = 2π, flown at ρ = 0.0889 kg/m³ (20 km). Build it with
+/// `Support::Clamped`.
+pub fn hale_wing() -> AircraftData {
+    AircraftData::from_json_str(HALE_JSON, "data/hale_wing.json").expect("the shipped HALE wing is valid")
+}
+
+/// The Goland wing's data file.
+pub const GOLAND_JSON: &str = include_str!("../data/goland_wing.json");
+/// The HALE wing's data file.
+pub const HALE_JSON: &str = include_str!("../data/hale_wing.json");
+/// Goland wing torsional rigidity, N m².
+pub const GOLAND_GJ: f64 = 0.988e6;
 
 /// Goland wing semi-span, m.
 pub const GOLAND_SPAN_M: f64 = 6.096;

@@ -178,3 +178,23 @@ fn errors_name_the_file_they_came_from() {
     assert!(e.reason.contains("cannot read"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_centre_of_mass_off_the_axis_is_checked() {
+    // The fuselage has no chord: an offset, a fraction of it, has nothing to scale.
+    let e = refuse(|v| v["components"][0]["sections"][1]["cg_aft_of_ea"] = json!(0.1));
+    assert_names(&e, Some("fuselage"), "sections[1].cg_aft_of_ea", "chord");
+    let e = refuse(|v| v["components"][1]["sections"][0]["cg_aft_of_ea"] = json!(-0.6));
+    assert_names(&e, Some("right_wing"), "sections[0].cg_aft_of_ea", "half a chord");
+    // ix about the elastic axis includes the offset mass's m d².
+    let e = refuse(|v| {
+        v["components"][1]["sections"][0]["cg_aft_of_ea"] = json!(0.4);
+        v["components"][1]["sections"][0]["ix"] = json!(100.0);
+    });
+    assert_names(&e, Some("right_wing"), "sections[0].cg_aft_of_ea", "m d²");
+    // The shipped sample wings load, the Goland wing with its offset.
+    let goland = plant::sample::goland();
+    let s = goland.components[0].section_at(0.5);
+    assert!((s.cg_offset_m() - 0.18288).abs() < 1e-12, "{}", s.cg_offset_m());
+    assert_eq!(plant::sample::hale_wing().components[0].section_at(0.5).cg_offset_m(), 0.0);
+}

@@ -130,8 +130,8 @@ fn goland_wing_diverges_at_the_analytic_dynamic_pressure() {
     };
     let q_d = divergence_dynamic_pressure(&model, &x, &env).unwrap().expect("the wing diverges");
     let (l, c, e) = (sample::GOLAND_SPAN_M, sample::GOLAND_CHORD_M, sample::GOLAND_AC_AHEAD_OF_EA);
-    let analytic =
-        0.987e6 * (std::f64::consts::PI / (2.0 * l)).powi(2) / (e * c * c * 2.0 * std::f64::consts::PI);
+    let analytic = sample::GOLAND_GJ * (std::f64::consts::PI / (2.0 * l)).powi(2)
+        / (e * c * c * 2.0 * std::f64::consts::PI);
     assert!(rel(q_d, analytic) < 5e-3, "q_D {q_d} vs analytic {analytic}");
     let v_d = (2.0 * q_d / 1.225).sqrt();
     assert!((v_d - 252.0).abs() < 2.0, "V_D {v_d} m/s");

@@ -86,3 +86,26 @@ fn uniform_beam_agrees_with_the_reference() {
         assert!((galerkin[k] / fe[k] - 1.0).abs() < 1e-4, "mode {k}: {} vs {}", galerkin[k], fe[k]);
     }
 }
+
+/// The Goland wing's centre of mass, 0.1 c aft of its elastic axis, couples bending and
+/// torsion through the mass matrix: the Galerkin model agrees with the reference, and the
+/// coupling moves the frequencies (a model that dropped the offset would disagree).
+#[test]
+fn goland_wing_with_its_offset_centre_of_mass_agrees_with_the_reference() {
+    let options = ModelOptions { support: plant::Support::Clamped, ..ModelOptions::with_n(8) };
+    let rad_s = |hz: Vec<f64>| hz.iter().map(|f| f * std::f64::consts::TAU).collect::<Vec<f64>>();
+    let galerkin =
+        rad_s(vacuum_modes(&Model::build(sample::goland(), options).unwrap()).unwrap().frequencies_hz());
+    let fe_options = FeOptions { elements_per_beam: 32, clamped: true };
+    let fe = rad_s(frequencies_hz(sample::GOLAND_JSON, &fe_options).unwrap());
+    let on_axis = sample::GOLAND_JSON.replace("\"cg_aft_of_ea\": 0.10", "\"cg_aft_of_ea\": 0.0");
+    let uncoupled = rad_s(frequencies_hz(&on_axis, &fe_options).unwrap());
+    println!("Goland wing, rad/s:  Galerkin n=8 {:.2?}", &galerkin[..4]);
+    println!("                     FE (32 elements) {:.2?}", &fe[..4]);
+    println!("     centre of mass on the axis (FE) {:.2?}", &uncoupled[..4]);
+    for k in 0..4 {
+        assert!((galerkin[k] / fe[k] - 1.0).abs() < 1e-3, "mode {k}: {} vs {}", galerkin[k], fe[k]);
+    }
+    // The first torsion mode (the second) moves by more than 5 % with the offset.
+    assert!((fe[1] / uncoupled[1] - 1.0).abs() > 0.05, "{} vs {}", fe[1], uncoupled[1]);
+}

@@ -71,7 +71,8 @@ pub struct Section {
     pub x: f64,
     /// Mass per unit length, kg/m.
     pub m: f64,
-    /// Section mass moment of inertia per length about the beam axis (torsional), kg m.
+    /// Section mass moment of inertia per length about the beam (elastic) axis, torsional,
+    /// kg m; with a centre of mass off the axis this includes its m d² (docs/model.md §5).
     pub ix: f64,
     /// Section mass moment of inertia per length about y_i (rotary inertia of bending), kg m.
     pub iy: f64,
@@ -83,6 +84,9 @@ pub struct Section {
     pub gj: f64,
     /// Streamwise chord, m (lifting beams only).
     pub chord: Option<f64>,
+    /// The section's centre of mass aft of the elastic axis, along body x, as a fraction of
+    /// the chord (0: on the axis; needs `chord` otherwise), docs/model.md §5.
+    pub cg_aft_of_ea: f64,
 }
 
 /// A rigidly attached point mass (an engine).
@@ -271,7 +275,13 @@ impl Section {
                 (Some(a), Some(b)) => Some(mix(a, b)),
                 _ => None,
             },
+            cg_aft_of_ea: mix(self.cg_aft_of_ea, other.cg_aft_of_ea),
         }
+    }
+
+    /// The centre of mass's distance aft of the elastic axis, m.
+    pub fn cg_offset_m(&self) -> f64 {
+        self.cg_aft_of_ea * self.chord.unwrap_or(0.0)
     }
 }
 

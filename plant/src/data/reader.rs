@@ -66,6 +66,7 @@ fn section(f: &mut Fields) -> Result<Section, DataError> {
         ei: f.number("EI")?,
         gj: f.number("GJ")?,
         chord: f.opt(|f| f.number("chord"), "chord")?,
+        cg_aft_of_ea: f.opt(|f| f.number("cg_aft_of_ea"), "cg_aft_of_ea")?.unwrap_or(0.0),
     };
     f.finish()?;
     Ok(s)

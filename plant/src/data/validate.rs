@@ -159,6 +159,7 @@ fn check_sections(sections: &[Section], lifting: bool) -> FieldResult {
             None if lifting => return Err((f("chord"), "missing (the component has aero data)".into())),
             None => {}
         }
+        check_cg_offset(s).map_err(at("cg_aft_of_ea"))?;
         if i > 0 && s.x <= sections[i - 1].x {
             return Err((
                 f("x"),
@@ -173,6 +174,30 @@ fn check_sections(sections: &[Section], lifting: bool) -> FieldResult {
     if last != 1.0 {
         let k = sections.len() - 1;
         return Err((format!("sections[{k}].x"), format!("{last}: the table must end at x = 1")));
+    }
+    Ok(())
+}
+
+/// A centre of mass off the elastic axis: within half a chord of it, on a section with a
+/// chord, and with a torsional inertia about the axis of at least its m d².
+fn check_cg_offset(s: &Section) -> Result<(), String> {
+    finite(s.cg_aft_of_ea)?;
+    if s.cg_aft_of_ea == 0.0 {
+        return Ok(());
+    }
+    if s.chord.is_none() {
+        return Err("needs the section's chord (it is a fraction of it)".into());
+    }
+    if s.cg_aft_of_ea.abs() > 0.5 {
+        return Err(format!("{} is more than half a chord from the elastic axis", s.cg_aft_of_ea));
+    }
+    let d = s.cg_offset_m();
+    if s.ix < s.m * d * d {
+        return Err(format!(
+            "puts m d² = {:.6} kg m about the elastic axis, more than ix = {} (ix includes it)",
+            s.m * d * d,
+            s.ix
+        ));
     }
     Ok(())
 }

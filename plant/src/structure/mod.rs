@@ -116,15 +116,20 @@ fn section_inertia(beam: &BeamGeometry, ix: f64, iy: f64, iz: f64) -> Matrix3<f6
     beam.axes.transpose() * Matrix3::from_diagonal(&Vector3::new(ix, iy, iz)) * beam.axes
 }
 
-/// Beam quadrature points (mass m dx, inertia I_P dx) followed by the lumped masses.
+/// Beam quadrature points (mass m dx, inertia I_P dx) followed by the lumped masses. A
+/// section's mass sits at its centre of mass, d = `cg_aft_of_ea`·c aft of the elastic axis
+/// (along −x body), moving with the section as a rigid offset; its own torsional inertia is
+/// then i_x − m d², the rest of i_x being the offset mass's (docs/model.md §5).
 fn mass_points(data: &AircraftData, skeleton: &Skeleton, rules: &[BeamRule]) -> PointSet {
     let mut points = Vec::new();
     for (i, (c, rule)) in data.components.iter().zip(rules).enumerate() {
         let beam = &skeleton.beams[i];
         for (&x, &w) in rule.x.iter().zip(&rule.w) {
             let s = c.section_at(x / c.length);
-            let inertia = section_inertia(beam, s.ix, s.iy, s.iz) * w;
-            points.push((skeleton.point(i, x, &Vector3::zeros()), s.m * w, inertia));
+            let d = s.cg_offset_m();
+            let inertia = section_inertia(beam, s.ix - s.m * d * d, s.iy, s.iz) * w;
+            let offset = Vector3::new(-d, 0.0, 0.0);
+            points.push((skeleton.point(i, x, &offset), s.m * w, inertia));
         }
     }
     for (i, c) in data.components.iter().enumerate() {

@@ -82,6 +82,8 @@ struct Section {
     iz: f64,
     ei: f64,
     gj: f64,
+    /// Centre of mass aft of the elastic axis (along -x body), m: cg_aft_of_ea times chord.
+    cg_aft: f64,
 }
 
 /// A point mass rigidly attached at `x` metres along the beam, offset `offset` (body axes).
@@ -187,6 +189,12 @@ fn parse_sections(comp: &Value, name: &str) -> Result<Vec<Section>, String> {
             iz: row_num(r, name, "sections", "iz")?,
             ei: row_num(r, name, "sections", "EI")?,
             gj: row_num(r, name, "sections", "GJ")?,
+            cg_aft: match r.get("cg_aft_of_ea") {
+                None => 0.0,
+                Some(_) => {
+                    row_num(r, name, "sections", "cg_aft_of_ea")? * row_num(r, name, "sections", "chord")?
+                }
+            },
         });
     }
     let ok_ends = out.len() >= 2
@@ -381,6 +389,7 @@ fn properties(b: &Beam, x: f64) -> Section {
         iz: lerp(a.iz, z.iz),
         ei: lerp(a.ei, z.ei),
         gj: lerp(a.gj, z.gj),
+        cg_aft: lerp(a.cg_aft, z.cg_aft),
     }
 }
 
@@ -539,11 +548,14 @@ fn assemble_beam(
         for (xi, w) in gauss5() {
             let x = xa + xi * h;
             let s = properties(b, x);
-            let p = b.p0(x);
+            // The section's mass at its centre of mass, cg_aft behind the axis; its own
+            // torsional inertia is ix less the offset mass's m d^2.
+            let p = b.p0(x) - Vector3::x() * s.cg_aft;
             let (mut trans, mut rot) = (Cols::new(), Cols::new());
             point_kinematics(beams, i, x, &p, &mut trans, &mut rot);
             let (j, g) = jacobians(&p, &trans, &rot, rigid);
-            let inertia = b.c.transpose() * Matrix3::from_diagonal(&Vector3::new(s.ix, s.iy, s.iz)) * b.c;
+            let ix = s.ix - s.m * s.cg_aft * s.cg_aft;
+            let inertia = b.c.transpose() * Matrix3::from_diagonal(&Vector3::new(ix, s.iy, s.iz)) * b.c;
             add_point_mass(mass, s.m * w * h, &j, &(inertia * (w * h)), &g);
             add_element_stiffness(b, e, xi, w * h, &s, rigid, stiff);
         }
