@@ -11,6 +11,7 @@ pub mod aero;
 pub mod atmosphere;
 pub mod data;
 pub mod dynamics;
+pub mod flutter;
 pub mod frames;
 pub mod integrate;
 pub mod linalg;

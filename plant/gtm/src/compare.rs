@@ -295,7 +295,7 @@ fn plot_scenario(dir: &Path, runs: &[Run]) -> Result<(), CliError> {
             curves.extend(curve(c, model, "reference model".into()));
         }
         let range = finished_range(&flights, column, from_controller);
-        panels.push(CurvePanel { title: title.to_string(), curves, range });
+        panels.push(CurvePanel { title: title.to_string(), x_label: "t [s]", curves, range });
     }
     curve_panels(&panels, 3, &dir.join("compare.svg"))
 }

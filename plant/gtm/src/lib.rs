@@ -3,6 +3,7 @@
 
 pub mod compare;
 pub mod flight;
+pub mod flutter;
 pub mod fly;
 pub mod fmu;
 pub mod linearize;

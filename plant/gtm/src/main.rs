@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use gtm::compare::{run_compare, CompareArgs};
 use gtm::flight::FlightArgs;
+use gtm::flutter::{run_flutter, FlutterArgs, Wing};
 use gtm::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
 use gtm::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use gtm::modes::{run_modes, ModesArgs};
@@ -80,6 +81,29 @@ enum Command {
         #[arg(long, default_value_t = 12)]
         count: usize,
         /// Draw the first elastic mode shapes into this SVG file.
+        #[arg(long, value_name = "FILE.svg")]
+        plot: Option<PathBuf>,
+    },
+    /// Flutter of a clamped sample wing (docs/model.md §16): its elastic roots followed over
+    /// airspeed, the first crossing into instability, the divergence speed.
+    Flutter {
+        /// The wing: goland (Goland 1945, sea level) or hale (Patil–Hodges–Cesnik, 20 km).
+        #[arg(long, value_enum, default_value_t = WingName::Goland)]
+        wing: WingName,
+        /// Shape functions per displacement, 1–12.
+        #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u8).range(1..=12))]
+        n: u8,
+        /// Air density, kg/m³ (the wing's own when absent).
+        #[arg(long)]
+        density: Option<f64>,
+        /// Speeds FROM:TO:STEP, m/s (the wing's own range when absent: 5:300:5 for Goland's,
+        /// 1:60:0.5 for the HALE).
+        #[arg(long, value_name = "FROM:TO:STEP", value_parser = parse_speeds)]
+        speeds: Option<[f64; 3]>,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+        /// Draw the V–g and V–f diagrams into this SVG file.
         #[arg(long, value_name = "FILE.svg")]
         plot: Option<PathBuf>,
     },
@@ -231,6 +255,22 @@ enum Command {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum WingName {
+    Goland,
+    Hale,
+}
+
+/// `FROM:TO:STEP` as three numbers.
+fn parse_speeds(text: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let numbers: Result<Vec<f64>, _> = parts.iter().map(|p| p.trim().parse::<f64>()).collect();
+    match numbers {
+        Ok(v) if v.len() == 3 => Ok([v[0], v[1], v[2]]),
+        _ => Err(format!("'{text}': expected FROM:TO:STEP, three numbers in m/s")),
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Format {
     Text,
     Json,
@@ -247,6 +287,20 @@ fn main() -> ExitCode {
             count,
             plot,
         }),
+        Command::Flutter { wing, n, density, speeds, format, plot } => {
+            let (wing, own) = match wing {
+                WingName::Goland => (Wing::Goland, [5.0, 300.0, 5.0]),
+                WingName::Hale => (Wing::Hale, [1.0, 60.0, 0.5]),
+            };
+            run_flutter(&FlutterArgs {
+                wing,
+                n: usize::from(n),
+                density,
+                speeds: speeds.unwrap_or(own),
+                json: format == Format::Json,
+                plot,
+            })
+        }
         Command::Trim { condition, format } => run_trim(&condition.flight(), format == Format::Json),
         Command::Linearize { condition, constant_density, format, export, step } => run_linearize(
             &condition.flight(),

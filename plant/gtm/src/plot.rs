@@ -297,7 +297,7 @@ fn line_panel(
             points: time.iter().copied().zip(values.iter().copied()).collect(),
         })
         .collect();
-    xy_panel(area, title, &curves, None)
+    xy_panel(area, title, &curves, None, "t [s]")
 }
 
 /// A named curve of (t, value) points.
@@ -315,6 +315,7 @@ fn xy_panel(
     title: &str,
     curves: &[Curve],
     range: Option<(f64, f64)>,
+    x_desc: &str,
 ) -> Result<(), String> {
     let finite = |c: &Curve| c.points.clone().into_iter().filter(|(t, v)| t.is_finite() && v.is_finite());
     let (t0, t1) = bounds(curves.iter().flat_map(|c| finite(c).map(|p| p.0)));
@@ -331,7 +332,7 @@ fn xy_panel(
         .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
-        .x_desc("t [s]")
+        .x_desc(x_desc)
         .label_style(("sans-serif", 11))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -360,21 +361,23 @@ fn xy_panel(
 pub struct CurvePanel {
     /// Caption.
     pub title: String,
+    /// The abscissa's label ("t [s]", "V [m/s]").
+    pub x_label: &'static str,
     /// What it draws.
     pub curves: Vec<Curve>,
     /// The value axis.
     pub range: Option<(f64, f64)>,
 }
 
-/// Panels of curves on a grid of `rows` × 2, for comparing runs whose time bases differ
-/// (`gtm compare`).
+/// Panels of curves on a grid of `rows` × 2: runs whose time bases differ (`gtm compare`),
+/// the V–g and V–f diagrams of `gtm flutter`.
 pub fn curve_panels(panels: &[CurvePanel], rows: usize, path: &Path) -> Result<(), CliError> {
     register_embedded_font();
     let err = |e: String| CliError::Output { path: path.display().to_string(), reason: e };
     let root = SVGBackend::new(path, (1400, 350 * rows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     for (area, panel) in root.split_evenly((rows, 2)).iter().zip(panels) {
-        xy_panel(area, &panel.title, &panel.curves, panel.range).map_err(err)?;
+        xy_panel(area, &panel.title, &panel.curves, panel.range, panel.x_label).map_err(err)?;
     }
     root.present().map_err(|e| err(e.to_string()))
 }

@@ -68,3 +68,45 @@ fn bad_inputs_fail_with_a_message_and_an_exit_code() {
     let out = gtm(&["modes", "--plot", "/nonexistent-dir/x.svg"]);
     assert_eq!(out.status.code(), Some(1), "unwritable plot path");
 }
+
+/// `gtm flutter` as a user runs it: its JSON agrees with the library's sweep, its diagrams
+/// are written, bad speeds exit 2 and a bad density exits 1 with the reason.
+#[test]
+fn flutter_reports_the_crossing_the_divergence_and_draws_the_diagrams() {
+    let dir = scratch_dir("flutter");
+    let svg = dir.join("vg.svg");
+    let out = gtm(&["flutter", "--format", "json", "--speeds", "20:120:5", "--plot", svg.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let model = plant::Model::build(
+        plant::sample::goland(),
+        plant::ModelOptions { support: plant::Support::Clamped, ..plant::ModelOptions::with_n(6) },
+    )
+    .unwrap();
+    let request = plant::flutter::FlutterRequest::every(1.225, 20.0, 120.0, 5.0);
+    let library = plant::flutter::flutter_sweep(&model, &request).unwrap().flutter().unwrap();
+    let speed = v["flutter"]["speed_m_s"].as_f64().expect("a flutter speed");
+    assert!((speed / library.speed_m_s - 1.0).abs() < 1e-12, "{speed} against {}", library.speed_m_s);
+    assert_eq!(v["flutter"]["vacuum_mode"].as_u64(), Some(2));
+    assert_eq!(v["branches"].as_array().map(Vec::len), Some(12));
+    assert!(
+        v["divergence_speed_m_s"].as_f64().is_some_and(|d| (d - 252.4).abs() < 0.5),
+        "{}",
+        v["divergence_speed_m_s"]
+    );
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("V [m/s]"));
+    let text = gtm(&["flutter", "--wing", "hale"]);
+    assert!(
+        String::from_utf8_lossy(&text.stdout).contains("divergence   37.15"),
+        "{}",
+        String::from_utf8_lossy(&text.stdout)
+    );
+    assert_eq!(gtm(&["flutter", "--speeds", "1:2"]).status.code(), Some(2));
+    let bad = gtm(&["flutter", "--density=-1"]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("density"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
