@@ -29,6 +29,8 @@ pub struct FlutterArgs {
     pub n: usize,
     /// Density, kg/m³ (the wing's own when absent: sea level for Goland's, 20 km for the HALE).
     pub density: Option<f64>,
+    /// Or the ISA altitude whose density to take, m.
+    pub altitude_m: Option<f64>,
     /// Speeds: from, to, step, m/s.
     pub speeds: [f64; 3],
     /// JSON instead of text.
@@ -58,7 +60,21 @@ pub fn run_flutter(args: &FlutterArgs) -> Result<String, CliError> {
     };
     let model =
         Model::build(data, ModelOptions { support: Support::Clamped, ..ModelOptions::with_n(args.n) })?;
-    let request = FlutterRequest::every(args.density.unwrap_or(own_density), from, to, step);
+    let density = match (args.density, args.altitude_m) {
+        (Some(rho), _) => rho,
+        (None, Some(h)) => {
+            use plant::atmosphere::{isa, CEILING_M, FLOOR_M};
+            if !(h.is_finite() && (FLOOR_M..=CEILING_M).contains(&h)) {
+                return Err(CliError::Argument {
+                    name: "--altitude-m",
+                    reason: format!("{h}: must be {FLOOR_M} to {CEILING_M} m (the ISA modelled)"),
+                });
+            }
+            isa(h).density_kg_m3
+        }
+        (None, None) => own_density,
+    };
+    let request = FlutterRequest::every(density, from, to, step);
     let analysis = flutter_sweep(&model, &request).map_err(|e| CliError::output("gtm flutter", e))?;
     if let Some(path) = &args.plot {
         diagrams(&analysis, path)?;

@@ -94,8 +94,11 @@ enum Command {
         #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u8).range(1..=12))]
         n: u8,
         /// Air density, kg/m³ (the wing's own when absent).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "altitude_m")]
         density: Option<f64>,
+        /// Sweep at the ISA density of this altitude, m (−1000 … 20 000).
+        #[arg(long)]
+        altitude_m: Option<f64>,
         /// Speeds FROM:TO:STEP, m/s (the wing's own range when absent: 5:300:5 for Goland's,
         /// 1:60:0.5 for the HALE).
         #[arg(long, value_name = "FROM:TO:STEP", value_parser = parse_speeds)]
@@ -287,7 +290,7 @@ fn main() -> ExitCode {
             count,
             plot,
         }),
-        Command::Flutter { wing, n, density, speeds, format, plot } => {
+        Command::Flutter { wing, n, density, altitude_m, speeds, format, plot } => {
             let (wing, own) = match wing {
                 WingName::Goland => (Wing::Goland, [5.0, 300.0, 5.0]),
                 WingName::Hale => (Wing::Hale, [1.0, 60.0, 0.5]),
@@ -296,6 +299,7 @@ fn main() -> ExitCode {
                 wing,
                 n: usize::from(n),
                 density,
+                altitude_m,
                 speeds: speeds.unwrap_or(own),
                 json: format == Format::Json,
                 plot,

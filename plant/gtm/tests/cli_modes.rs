@@ -102,6 +102,12 @@ fn flutter_reports_the_crossing_the_divergence_and_draws_the_diagrams() {
         String::from_utf8_lossy(&text.stdout)
     );
     assert_eq!(gtm(&["flutter", "--speeds", "1:2"]).status.code(), Some(2));
+    let high = gtm(&["flutter", "--format", "json", "--altitude-m", "9144", "--speeds", "50:200:10"]);
+    let v: serde_json::Value = serde_json::from_slice(&high.stdout).expect("one JSON object");
+    let rho = plant::atmosphere::isa(9144.0).density_kg_m3;
+    assert!((v["density_kg_m3"].as_f64().unwrap() / rho - 1.0).abs() < 1e-12, "{}", v["density_kg_m3"]);
+    assert_eq!(gtm(&["flutter", "--altitude-m", "30000"]).status.code(), Some(1));
+    assert_eq!(gtm(&["flutter", "--altitude-m", "0", "--density", "1"]).status.code(), Some(2));
     let bad = gtm(&["flutter", "--density=-1"]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(
