@@ -233,8 +233,6 @@ struct Bridge {
     /// What STATUSTEXT last announced: the controller in authority and its law, FAILSAFE.
     announced: (u32, Option<u32>, bool),
     last_state: Option<(Instant, f64)>,
-    /// The simulated time and track of the last valid state, for the mission's guidance.
-    track: Option<(f64, mission::Track)>,
     sequence: u8,
     frame: Vec<u8>,
     named: Vec<MavMessage>,
@@ -281,7 +279,6 @@ impl Bridge {
             authority: 0,
             announced: (0, None, false),
             last_state: None,
-            track: None,
             sequence: 0,
             frame: Vec::with_capacity(mavlink::consts::MAX_FRAME_SIZE),
             named: Vec::new(),
@@ -339,9 +336,6 @@ impl Bridge {
             self.status.flags = s.flags;
             self.authority = s.authority_controller;
             self.writer.observe_state(&s);
-            let [vn, ve, _] = telemetry::velocity_ned(&s);
-            let position = [s.position_ned_m[0], s.position_ned_m[1]];
-            self.track = Some((t, mission::Track { position, velocity: [vn, ve], altitude_m: s.altitude_m }));
             self.send_telemetry(&s, t);
         }
         Ok(())
@@ -723,8 +717,11 @@ impl Bridge {
     /// a mission is loaded or started (a lockstep controller may be waiting for that first
     /// reference) and then at [`mission::GUIDANCE_HZ`] of simulated time.
     fn guide(&mut self) -> Result<(), BridgeError> {
-        let Some((t, track)) = self.track else { return Ok(()) };
-        let Some(steering) = self.mission.update(t, &track, &self.config.home) else {
+        let Some(s) = self.writer.state().filter(|_| self.mission.running()) else { return Ok(()) };
+        let [vn, ve, _] = telemetry::velocity_ned(s);
+        let position = [s.position_ned_m[0], s.position_ned_m[1]];
+        let track = mission::Track { position, velocity: [vn, ve], altitude_m: s.altitude_m };
+        let Some(steering) = self.mission.update(s.header.sim_time_s, &track, &self.config.home) else {
             return Ok(());
         };
         let now = monotonic_ns();

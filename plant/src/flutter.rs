@@ -240,8 +240,7 @@ impl Roots<'_> {
         let n_e = layout.n_e;
         let index =
             |k: usize| if k < n_e { StateLayout::ELASTIC + k } else { layout.elastic_rate() + k - n_e };
-        let mut x0 = DVector::zeros(layout.len());
-        x0[layout.linear_velocity()] = v;
+        let x0 = moving_at(self.model, v);
         let mut x = x0.clone();
         let mut f = DVector::zeros(layout.len());
         let mut a = DMatrix::zeros(2 * n_e, 2 * n_e);
@@ -347,6 +346,14 @@ fn bisect(roots: &mut Roots, b: usize, interval: [(f64, Complex<f64>); 2]) -> Re
     Ok(Crossing { branch: b, speed_m_s: hi, frequency_rad_s: r_hi.im.abs() })
 }
 
+/// The undeformed clamped model's state with its body moving at `v` along body x.
+fn moving_at(model: &Model, v: f64) -> DVector<f64> {
+    let layout = StateLayout::of(model);
+    let mut x = DVector::zeros(layout.len());
+    x[layout.linear_velocity()] = v;
+    x
+}
+
 /// V_D = √(2 q_D/ρ) from the static divergence pressure.
 fn divergence_speed(
     model: &Model,
@@ -356,9 +363,7 @@ fn divergence_speed(
     if request.density_kg_m3 == 0.0 {
         return Ok(None);
     }
-    let layout = StateLayout::of(model);
-    let mut x0 = DVector::zeros(layout.len());
-    x0[layout.linear_velocity()] = request.speeds_m_s[request.speeds_m_s.len() - 1];
+    let x0 = moving_at(model, request.speeds_m_s[request.speeds_m_s.len() - 1]);
     let q_d = divergence_dynamic_pressure(model, &x0, env)?;
     Ok(q_d.map(|q| (2.0 * q / request.density_kg_m3).sqrt()))
 }
