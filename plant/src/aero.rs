@@ -1,4 +1,5 @@
-//! Quasi-steady strip aerodynamics (docs/model.md §6, Eqs. 27–33 in frame-free form).
+//! Strip aerodynamics: the paper's quasi-steady strips (docs/model.md §6, Eqs. 27–33 in
+//! frame-free form), or unsteady ones with Jones' lag states and the apparent mass (§17).
 //!
 //! Each lifting beam is cut into streamwise strips from `strips_from`·L to L. A strip has a
 //! normal n = ±(e_x × eᵢₓ)/|e_x × eᵢₓ| (n·eᵢ_z > 0), chord direction ĉ = e_x, area
@@ -18,15 +19,52 @@
 //! matrix–vector products over all strips: P_a q (a = x, y, z), (Σ n_a P_a) q̇,
 //! (Σ (n × ĉ)_a G_a) q and the transposed products for Q_e.
 
+use std::f64::consts::PI;
+
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::data::{AeroData, AircraftData, SurfaceInput};
 use crate::structure::quadrature::{beam_rule, QuadratureOptions};
 use crate::structure::Structure;
 
+/// Which strip aerodynamics a model flies with (docs/model.md §17).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StripTheory {
+    /// The paper's quasi-steady circulatory strips, downwash at the quarter chord (the default:
+    /// the paper's figures).
+    #[default]
+    QuasiSteady,
+    /// Circulation lagged by Wagner's function in Jones' two-state form, driven by the
+    /// three-quarter-chord downwash, plus the apparent-mass lift and moment: two aerodynamic
+    /// states per strip.
+    Unsteady,
+}
+
+impl StripTheory {
+    /// The name used in scenarios and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::QuasiSteady => "quasi_steady",
+            Self::Unsteady => "unsteady",
+        }
+    }
+
+    /// Parses [`StripTheory::name`].
+    pub fn parse(name: &str) -> Option<Self> {
+        [Self::QuasiSteady, Self::Unsteady].into_iter().find(|t| t.name() == name)
+    }
+}
+
+/// Jones' approximation of Wagner's function, φ(s) = 1 − Σ Aᵢ e^(−bᵢ s) in the reduced time
+/// s = U t / b: the pairs (Aᵢ, bᵢ) (docs/model.md §17).
+pub const JONES_WAGNER: [(f64, f64); 2] = [(0.165, 0.0455), (0.335, 0.3)];
+
 /// The strips of all lifting beams, with everything that does not change in flight.
 #[derive(Clone, Debug)]
 pub struct StripSet {
+    /// The strip theory.
+    pub theory: StripTheory,
     /// Index of the beam each strip belongs to.
     pub beam: Vec<usize>,
     /// Undeformed reference point (quarter chord), body axes, m.
@@ -35,6 +73,10 @@ pub struct StripSet {
     pub normal: Vec<Vector3<f64>>,
     /// Strip area dA, m².
     pub area: Vec<f64>,
+    /// Chord c, m.
+    pub chord: Vec<f64>,
+    /// The section's pitch axis s = n × ĉ (unit), body axes: a rotation about it raises α.
+    pub pitch_axis: Vec<Vector3<f64>>,
     /// Section coefficients (c_l0, c_lα, c_d0, c_dα) and incidence (rad).
     pub coefficients: Vec<StripCoefficients>,
     /// Row a of every strip's P (strips × N_e).
@@ -43,6 +85,9 @@ pub struct StripSet {
     pub normal_rows: DMatrix<f64>,
     /// Σ_a (n × ĉ)_a G_a: the twist that changes α per elastic coordinate (strips × N_e).
     pub twist_rows: DMatrix<f64>,
+    /// The apparent mass per unit air density, N × N in the generalized velocities
+    /// (docs/model.md §17, Eq. U6), at the undeformed geometry; empty for quasi-steady strips.
+    pub added_mass_per_density: DMatrix<f64>,
     /// The same rows, compacted per beam to the columns that are not zero: a strip moves only
     /// with its own beam's and its ancestors' coordinates in the Galerkin basis, so the
     /// evaluation multiplies about a third of the columns (all of them in a modal basis).
@@ -140,6 +185,7 @@ struct StripSpec {
     beam: usize,
     /// Station along the beam, m.
     x: f64,
+    chord: f64,
     /// Reference point offset from the axis, body axes, m.
     offset: Vector3<f64>,
     normal: Vector3<f64>,
@@ -173,6 +219,7 @@ impl StripSet {
         structure: &Structure,
         quadrature: &QuadratureOptions,
         n_shape: usize,
+        theory: StripTheory,
     ) -> Result<Self, AeroGeometryError> {
         let mut strips = Vec::new();
         for (i, c) in data.components.iter().enumerate() {
@@ -207,6 +254,7 @@ impl StripSet {
                 strips.push(StripSpec {
                     beam: i,
                     x,
+                    chord,
                     offset,
                     normal,
                     area: chord * span.norm() * w,
@@ -214,23 +262,29 @@ impl StripSet {
                 });
             }
         }
-        Ok(Self::stack(structure, strips))
+        Ok(Self::stack(structure, strips, theory))
     }
 
-    fn stack(structure: &Structure, strips: Vec<StripSpec>) -> Self {
+    fn stack(structure: &Structure, strips: Vec<StripSpec>, theory: StripTheory) -> Self {
         let (count, n_e) = (strips.len(), structure.n_e());
         let mut set = StripSet {
+            theory,
             beam: Vec::with_capacity(count),
             p0: Vec::with_capacity(count),
             normal: Vec::with_capacity(count),
             area: Vec::with_capacity(count),
+            chord: Vec::with_capacity(count),
+            pitch_axis: Vec::with_capacity(count),
             coefficients: Vec::with_capacity(count),
             p_rows: std::array::from_fn(|_| DMatrix::zeros(count, n_e)),
             normal_rows: DMatrix::zeros(count, n_e),
             twist_rows: DMatrix::zeros(count, n_e),
+            added_mass_per_density: DMatrix::zeros(0, 0),
             groups: Vec::new(),
         };
-        for (k, StripSpec { beam, x, offset, normal, area, coefficients }) in strips.into_iter().enumerate() {
+        for (k, StripSpec { beam, x, chord, offset, normal, area, coefficients }) in
+            strips.into_iter().enumerate()
+        {
             let point = structure.point(beam, x, &offset);
             let twist_direction = normal.cross(&CHORD_DIRECTION);
             for a in 0..3 {
@@ -242,10 +296,54 @@ impl StripSet {
             set.p0.push(point.p0);
             set.normal.push(normal);
             set.area.push(area);
+            set.chord.push(chord);
+            set.pitch_axis.push(twist_direction);
             set.coefficients.push(coefficients);
         }
         set.groups = StripGroup::all(&set.beam, &set.p_rows, &set.normal_rows, &set.twist_rows);
+        if theory == StripTheory::Unsteady {
+            set.added_mass_per_density = set.added_mass();
+        }
         set
+    }
+
+    /// M_a/ρ = Σ π b² ds (a aᵀ + (b²/8) r rᵀ) (docs/model.md §17, Eq. U6): a maps the generalized
+    /// velocity to the normal velocity of the strip's mid-chord, r to its pitch rate; at the
+    /// undeformed geometry.
+    fn added_mass(&self) -> DMatrix<f64> {
+        let (count, n) = (self.len(), 6 + self.normal_rows.ncols());
+        let mut plunge = DMatrix::zeros(count, n);
+        let mut pitch = DMatrix::zeros(count, n);
+        for k in 0..count {
+            let (chord, n_k, s_k) = (self.chord[k], self.normal[k], self.pitch_axis[k]);
+            if chord <= 0.0 {
+                continue;
+            }
+            let b = 0.5 * chord;
+            let mass = PI * b * b * self.area[k] / chord;
+            let mid = self.p0[k] - CHORD_DIRECTION * (0.25 * chord);
+            let (w_a, w_r) = (mass.sqrt(), (mass * b * b / 8.0).sqrt());
+            let arm = mid.cross(&n_k);
+            for a in 0..3 {
+                plunge[(k, a)] = w_a * n_k[a];
+                plunge[(k, 3 + a)] = w_a * arm[a];
+                pitch[(k, 3 + a)] = w_r * s_k[a];
+            }
+            for j in 6..n {
+                let (normal, twist) = (self.normal_rows[(k, j - 6)], self.twist_rows[(k, j - 6)]);
+                plunge[(k, j)] = w_a * (normal + 0.25 * chord * twist);
+                pitch[(k, j)] = w_r * twist;
+            }
+        }
+        plunge.transpose() * &plunge + pitch.transpose() * &pitch
+    }
+
+    /// Number of aerodynamic lag states: two per strip with unsteady strips, none otherwise.
+    pub fn lag_states(&self) -> usize {
+        match self.theory {
+            StripTheory::QuasiSteady => 0,
+            StripTheory::Unsteady => 2 * self.len(),
+        }
     }
 
     /// The same strips in the basis q_e = D ζ.
@@ -254,10 +352,14 @@ impl StripSet {
         let normal_rows = &self.normal_rows * d;
         let twist_rows = &self.twist_rows * d;
         StripSet {
+            theory: self.theory,
             beam: self.beam.clone(),
             p0: self.p0.clone(),
             normal: self.normal.clone(),
             area: self.area.clone(),
+            chord: self.chord.clone(),
+            pitch_axis: self.pitch_axis.clone(),
+            added_mass_per_density: velocity_basis(&self.added_mass_per_density, d),
             coefficients: self.coefficients.clone(),
             groups: StripGroup::all(&self.beam, &p_rows, &normal_rows, &twist_rows),
             p_rows,
@@ -277,6 +379,19 @@ impl StripSet {
     }
 }
 
+/// Tᵀ M T with T = diag(I₆, D): a matrix in the generalized velocities [v, ω, q̇_e] taken to
+/// the basis q_e = D ζ (empty stays empty).
+fn velocity_basis(m: &DMatrix<f64>, d: &DMatrix<f64>) -> DMatrix<f64> {
+    if m.is_empty() {
+        return m.clone();
+    }
+    let n = 6 + d.ncols();
+    let mut t = DMatrix::zeros(m.nrows(), n);
+    t.view_mut((0, 0), (6, 6)).fill_with_identity();
+    t.view_mut((6, 6), (d.nrows(), d.ncols())).copy_from(d);
+    t.transpose() * m * t
+}
+
 /// Working vectors of one aerodynamic evaluation (sized once per model).
 #[derive(Clone, Debug)]
 pub struct AeroScratch {
@@ -285,6 +400,13 @@ pub struct AeroScratch {
     twist: DVector<f64>,
     normal_force: DVector<f64>,
     chord_force: DVector<f64>,
+    /// Unsteady strips: the twist rate, the pitching moment about the axis s that the
+    /// apparent-mass terms add (N m), the three-quarter-chord angle of attack and the lag
+    /// states' rates [λ̇₁; λ̇₂].
+    twist_rate: DVector<f64>,
+    pitch_moment: DVector<f64>,
+    three_quarter_alpha: DVector<f64>,
+    lag_rate: DVector<f64>,
     /// Per group: q_e and q̇_e gathered to its columns, and its share of Q_e.
     gathered: Vec<[DVector<f64>; 3]>,
 }
@@ -299,12 +421,34 @@ impl AeroScratch {
             twist: DVector::zeros(s),
             normal_force: DVector::zeros(s),
             chord_force: DVector::zeros(s),
+            twist_rate: DVector::zeros(s),
+            pitch_moment: DVector::zeros(s),
+            three_quarter_alpha: DVector::zeros(s),
+            lag_rate: DVector::zeros(strips.lag_states()),
             gathered: strips
                 .groups
                 .iter()
                 .map(|g| std::array::from_fn(|_| DVector::zeros(g.columns.len())))
                 .collect(),
         }
+    }
+}
+
+impl AeroScratch {
+    /// No lag rates (no flow over the strips).
+    pub(crate) fn clear_lag_rate(&mut self) {
+        self.lag_rate.fill(0.0);
+    }
+
+    /// The lag states' rates [λ̇₁; λ̇₂] of the last evaluation (unsteady strips).
+    pub fn lag_rate(&self) -> &DVector<f64> {
+        &self.lag_rate
+    }
+
+    /// Each strip's three-quarter-chord angle of attack at the last evaluation (unsteady
+    /// strips), rad: the lag states' steady value.
+    pub fn three_quarter_alpha(&self) -> &DVector<f64> {
+        &self.three_quarter_alpha
     }
 }
 
@@ -353,6 +497,8 @@ pub struct StripMotion<'a> {
     pub v: &'a Vector3<f64>,
     /// Angular velocity ω, body axes.
     pub omega: &'a Vector3<f64>,
+    /// The lag states [λ₁; λ₂] of unsteady strips (empty for quasi-steady ones).
+    pub lag: &'a [f64],
 }
 
 /// Deformed strip reference points p = p₀ + P q_e, into `out` (one per strip).
@@ -375,7 +521,8 @@ pub fn strip_positions(
     }
 }
 
-/// Adds the strip loads for surface deflections `delta` = [δa, δe, δr] (rad) to `out`.
+/// Adds the strip loads for surface deflections `delta` = [δa, δe, δr] (rad) to `out`; with
+/// unsteady strips also the lag states' rates, into the scratch ([`AeroScratch::lag_rate`]).
 pub fn add_strip_loads(
     strips: &StripSet,
     motion: &StripMotion,
@@ -384,10 +531,15 @@ pub fn add_strip_loads(
     scratch: &mut AeroScratch,
     out: &mut GeneralizedForce,
 ) {
+    let unsteady = strips.theory == StripTheory::Unsteady;
+    if unsteady {
+        scratch.lag_rate.fill(0.0);
+    }
     if strips.is_empty() || flow.airspeed_m_s <= 0.0 {
+        scratch.three_quarter_alpha.fill(0.0);
         return;
     }
-    displace(strips, motion.q, Some(motion.q_dot), scratch);
+    displace(strips, motion.q, Some(motion.q_dot), unsteady, scratch);
     let u = flow.airspeed_m_s;
     let dynamic_pressure = 0.5 * flow.density_kg_m3 * u * u;
     for k in 0..strips.len() {
@@ -400,11 +552,19 @@ pub fn add_strip_loads(
         }
         let alpha0 = (v_p.dot(n) + scratch.normal_rate[k]) / u;
         let c = &strips.coefficients[k];
-        let alpha = alpha0 + scratch.twist[k] + c.incidence;
+        let (alpha, apparent_normal_force) = if unsteady {
+            unsteady_strip(strips, motion, flow, k, alpha0 + scratch.twist[k] + c.incidence, scratch)
+        } else {
+            (alpha0 + scratch.twist[k] + c.incidence, 0.0)
+        };
         let control: f64 = c.cl_delta.iter().zip(delta).map(|(cl, d)| cl * d).sum();
         let lift = dynamic_pressure * (c.cl0 + c.cl_alpha * alpha + control);
         let drag = dynamic_pressure * (c.cd0 + c.cd_alpha * alpha);
-        let along_normal = strips.area[k] * (-lift - drag * alpha0);
+        let mut along_normal = strips.area[k] * (-lift - drag * alpha0);
+        if unsteady {
+            along_normal += apparent_normal_force;
+            out.moment += strips.pitch_axis[k] * scratch.pitch_moment[k];
+        }
         let along_chord = strips.area[k] * (lift * alpha0 - drag);
         let f = n * along_normal + CHORD_DIRECTION * along_chord;
         out.force += f;
@@ -412,19 +572,62 @@ pub fn add_strip_loads(
         scratch.normal_force[k] = along_normal;
         scratch.chord_force[k] = along_chord;
     }
-    // Q_e += Σ Pᵀ f = (Σ n_a P_a)ᵀ f_n + P_xᵀ f_c, group by group.
+    // Q_e += Σ Pᵀ f = (Σ n_a P_a)ᵀ f_n + P_xᵀ f_c (+ (Σ s_a G_a)ᵀ m_s), group by group.
     for (g, gathered) in strips.groups.iter().zip(&mut scratch.gathered) {
         let share = &mut gathered[2];
         share.gemv_tr(1.0, &g.normal_rows, &scratch.normal_force.rows(g.start, g.len), 0.0);
         share.gemv_tr(1.0, &g.p_rows[0], &scratch.chord_force.rows(g.start, g.len), 1.0);
+        if unsteady {
+            share.gemv_tr(1.0, &g.twist_rows, &scratch.pitch_moment.rows(g.start, g.len), 1.0);
+        }
         for (j, &c) in g.columns.iter().enumerate() {
             out.elastic[c] += share[j];
         }
     }
 }
 
-/// P_a q_e of every strip (and, with q̇_e, the normal rate and the twist), group by group.
-fn displace(strips: &StripSet, q: &DVector<f64>, q_dot: Option<&DVector<f64>>, scratch: &mut AeroScratch) {
+/// Strip k's unsteady terms (docs/model.md §17), given its quarter-chord angle of attack
+/// `alpha` (flow, twist and incidence): the three-quarter-chord angle α_¾ (Eq. U1), the lag
+/// states' rates (Eq. U2), the pitching moment of the apparent mass about the section's pitch
+/// axis into the scratch (Eq. U5), and returns the effective angle of the circulation (Eq. U3)
+/// with the apparent mass's velocity-dependent force along n (Eq. U4).
+fn unsteady_strip(
+    strips: &StripSet,
+    motion: &StripMotion,
+    flow: &Flow,
+    k: usize,
+    alpha: f64,
+    scratch: &mut AeroScratch,
+) -> (f64, f64) {
+    let (u, chord, count) = (flow.airspeed_m_s, strips.chord[k], strips.len());
+    if chord <= 0.0 {
+        scratch.three_quarter_alpha[k] = alpha;
+        scratch.pitch_moment[k] = 0.0;
+        return (alpha, 0.0);
+    }
+    let b = 0.5 * chord;
+    let pitch_rate = motion.omega.dot(&strips.pitch_axis[k]) + scratch.twist_rate[k];
+    let alpha_34 = alpha + b * pitch_rate / u;
+    scratch.three_quarter_alpha[k] = alpha_34;
+    let [(a1, b1), (a2, b2)] = JONES_WAGNER;
+    let (lag1, lag2) = (motion.lag[k], motion.lag[count + k]);
+    scratch.lag_rate[k] = b1 * u / b * (alpha_34 - lag1);
+    scratch.lag_rate[count + k] = b2 * u / b * (alpha_34 - lag2);
+    let apparent_mass = flow.density_kg_m3 * PI * b * b * strips.area[k] / chord;
+    let normal_force = -apparent_mass * u * scratch.twist_rate[k];
+    scratch.pitch_moment[k] = 0.5 * b * normal_force - apparent_mass * u * 0.5 * b * pitch_rate;
+    ((1.0 - a1 - a2) * alpha_34 + a1 * lag1 + a2 * lag2, normal_force)
+}
+
+/// P_a q_e of every strip (and, with q̇_e, the normal rate and the twist; with `twist_rate`
+/// also the twist's rate), group by group.
+fn displace(
+    strips: &StripSet,
+    q: &DVector<f64>,
+    q_dot: Option<&DVector<f64>>,
+    twist_rate: bool,
+    scratch: &mut AeroScratch,
+) {
     for (g, gathered) in strips.groups.iter().zip(&mut scratch.gathered) {
         let [q_g, q_dot_g, _] = gathered;
         for (j, &c) in g.columns.iter().enumerate() {
@@ -439,6 +642,9 @@ fn displace(strips: &StripSet, q: &DVector<f64>, q_dot: Option<&DVector<f64>>, s
             }
             scratch.normal_rate.rows_mut(g.start, g.len).gemv(1.0, &g.normal_rows, q_dot_g, 0.0);
             scratch.twist.rows_mut(g.start, g.len).gemv(1.0, &g.twist_rows, q_g, 0.0);
+            if twist_rate {
+                scratch.twist_rate.rows_mut(g.start, g.len).gemv(1.0, &g.twist_rows, q_dot_g, 0.0);
+            }
         }
     }
 }

@@ -1,9 +1,13 @@
-//! Flutter of a clamped wing: its elastic roots followed over airspeed at a fixed density,
-//! and where the first one crosses into the right half-plane (docs/model.md §16).
+//! Flutter: the elastic roots of a clamped wing, or of the free aircraft about its trim,
+//! followed over airspeed at a fixed density, and where the first one crosses into the right
+//! half-plane (docs/model.md §16).
 //!
-//! At each speed V the wing is held clamped, its body moving at V through still air, and the
+//! At each speed V a clamped wing is held, its body moving at V through still air, and the
 //! elastic block of the one right-hand side is linearized by central differences:
-//! A_e = ∂(q̇_e, q̈_e)/∂(q_e, q̇_e), 2N_e × 2N_e. Its eigenvalues in the upper half-plane
+//! A_e = ∂(q̇_e, q̈_e, λ̇)/∂(q_e, q̇_e, λ), 2N_e (+ N_λ, the lag states of unsteady strips)
+//! square. A free aircraft is trimmed in level flight at V at the request's altitude and its
+//! whole state linearized (docs/model.md §10); its rigid-body roots are there but no branch
+//! starts from them. Its eigenvalues in the upper half-plane
 //! (the complex pairs' upper roots, and every real root) are assigned to branches by
 //! continuity: each branch starts at its vacuum mode's root iω_k at V = 0, and at every
 //! further speed takes the root nearest its linear extrapolation (nearest pairs first). An
@@ -16,11 +20,13 @@ use std::fmt;
 
 use nalgebra::{Complex, DMatrix, DVector};
 
+use crate::atmosphere::isa;
 use crate::dynamics::{rhs, Atmosphere, Controls, DynamicsError, Environment, Scratch, StateLayout};
 use crate::linalg::central_difference;
-use crate::linear::{divergence_dynamic_pressure, eigenvalues, EigenError};
+use crate::linear::{divergence_dynamic_pressure, eigenvalues, linearize, EigenError};
 use crate::modal::describe_modes;
 use crate::model::{Model, Support};
+use crate::trim::{trim_level_flight, TrimRequest};
 
 /// A root is neutral (on the imaginary axis) while |Re λ| ≤ this share of |λ|: the central
 /// differences of the linearization are good to about 1e-8 of |λ|.
@@ -39,17 +45,37 @@ pub struct FlutterRequest {
     pub density_kg_m3: f64,
     /// Airspeeds, m/s, ascending.
     pub speeds_m_s: Vec<f64>,
+    /// A free aircraft's trim altitude, m (its density is `density_kg_m3`); none for a
+    /// clamped wing.
+    pub trim_altitude_m: Option<f64>,
 }
 
 impl FlutterRequest {
     /// Speeds from `from` to `to` (both included) every `step` m/s.
     pub fn every(density_kg_m3: f64, from: f64, to: f64, step: f64) -> Self {
         let count = if step > 0.0 { ((to - from) / step).floor().max(0.0) as usize + 1 } else { 0 };
-        Self { density_kg_m3, speeds_m_s: (0..count).map(|k| from + step * k as f64).collect() }
+        let speeds_m_s = (0..count).map(|k| from + step * k as f64).collect();
+        Self { density_kg_m3, speeds_m_s, trim_altitude_m: None }
     }
 
-    fn check(&self) -> Result<(), FlutterError> {
+    /// A free aircraft trimmed in level flight at `altitude_m` (ISA density there) at speeds
+    /// from `from` to `to` every `step` m/s.
+    pub fn trimmed(altitude_m: f64, from: f64, to: f64, step: f64) -> Self {
+        let density = crate::atmosphere::isa(altitude_m).density_kg_m3;
+        Self { trim_altitude_m: Some(altitude_m), ..Self::every(density, from, to, step) }
+    }
+
+    fn check(&self, support: Support) -> Result<(), FlutterError> {
         let refuse = |reason: String| Err(FlutterError::Request(reason));
+        match (support, self.trim_altitude_m) {
+            (Support::Clamped, Some(_)) => {
+                return refuse("a clamped wing has no trim: leave the trim altitude out".into())
+            }
+            (Support::Free, None) => {
+                return refuse("a free aircraft is swept about its trim: give the trim altitude".into())
+            }
+            _ => {}
+        }
         if !(self.density_kg_m3.is_finite() && self.density_kg_m3 >= 0.0) {
             return refuse(format!("density {}: must be finite and not negative", self.density_kg_m3));
         }
@@ -156,27 +182,36 @@ impl From<EigenError> for FlutterError {
     }
 }
 
-/// Sweeps a clamped model (`Support::Clamped`) over the request's speeds.
+/// Sweeps a clamped wing, or a free aircraft about its trim, over the request's speeds.
 pub fn flutter_sweep(model: &Model, request: &FlutterRequest) -> Result<FlutterAnalysis, FlutterError> {
-    request.check()?;
-    if model.options.support != Support::Clamped {
-        return Err(FlutterError::Request("the model must be built clamped (Support::Clamped)".into()));
-    }
+    request.check(model.options.support)?;
     let modes = &model.modes;
     let descriptions = describe_modes(model, modes);
     let env = Environment {
         atmosphere: Atmosphere::Constant { density_kg_m3: request.density_kg_m3 },
-        gravity: false,
+        gravity: request.trim_altitude_m.is_some(),
         ..Environment::default()
     };
-    let mut roots = Roots { model, env, scratch: Scratch::new(model) };
+    let mut roots =
+        Roots { model, env, trim_altitude_m: request.trim_altitude_m, scratch: Scratch::new(model) };
+    let elastic = modes.rigid_modes;
+    let descriptions = &descriptions[elastic..];
     let vacuum: Vec<Complex<f64>> =
-        modes.omega_squared.iter().map(|w2| Complex::new(0.0, w2.max(0.0).sqrt())).collect();
-    // (speed, roots) of the last two points tracked: V = 0 (twice, no slope yet) at first.
+        modes.omega_squared[elastic..].iter().map(|w2| Complex::new(0.0, w2.max(0.0).sqrt())).collect();
+    // (speed, roots) of the last two points tracked: V = 0 (twice, no slope yet) at first. A
+    // free aircraft has no trim below its lowest speed: its branches start there, at the
+    // roots nearest the vacuum ones.
     let mut track = [(0.0, vacuum.clone()), (0.0, vacuum.clone())];
+    if request.trim_altitude_m.is_some() {
+        let v0 = request.speeds_m_s[0];
+        let first = assign_nearest(&vacuum, &roots.at(v0)?);
+        track = [(v0, first.clone()), (v0, first)];
+    }
     let mut at_speeds = Vec::with_capacity(request.speeds_m_s.len());
     for &v in &request.speeds_m_s {
-        advance(&mut roots, &mut track, v, 0)?;
+        if v > track[1].0 {
+            advance(&mut roots, &mut track, v, 0)?;
+        }
         at_speeds.push(track[1].1.clone());
     }
     let branches = vacuum
@@ -201,7 +236,7 @@ pub fn flutter_sweep(model: &Model, request: &FlutterRequest) -> Result<FlutterA
         }
     }
     crossings.sort_by(|a, b| a.speed_m_s.total_cmp(&b.speed_m_s));
-    let divergence_speed_m_s = divergence_speed(model, &env, request)?;
+    let divergence_speed_m_s = divergence_speed(&mut roots, request)?;
     Ok(FlutterAnalysis {
         request: request.clone(),
         branches,
@@ -216,17 +251,26 @@ fn unstable(l: Complex<f64>) -> bool {
     l.re > NEUTRAL_SHARE * l.norm()
 }
 
-/// The elastic roots of a clamped model at a speed.
+/// The roots of a clamped wing or of a free aircraft about its trim at a speed.
 struct Roots<'a> {
     model: &'a Model,
     env: Environment<'a>,
+    /// The free aircraft's trim altitude.
+    trim_altitude_m: Option<f64>,
     scratch: Scratch,
 }
 
 impl Roots<'_> {
-    /// The upper half-plane eigenvalues of the elastic block at speed `v`.
+    /// The upper half-plane eigenvalues at speed `v`: of the elastic block of a clamped wing,
+    /// of the whole linear model of a free aircraft.
     fn at(&mut self, v: f64) -> Result<Vec<Complex<f64>>, FlutterError> {
-        let a = self.elastic_matrix(v)?;
+        let a = match self.trim_altitude_m {
+            None => self.elastic_matrix(v)?,
+            Some(_) => {
+                let (x0, u0) = self.trimmed_at(v)?;
+                linearize(self.model, &x0, &u0, &self.env, LINEARIZATION_STEP)?.a
+            }
+        };
         Ok(eigenvalues(&a)?
             .into_iter()
             .map(|e| e.value)
@@ -234,22 +278,27 @@ impl Roots<'_> {
             .collect())
     }
 
-    /// A_e at speed `v`, about the undeformed wing.
+    /// A_e at speed `v`, about the undeformed wing: the elastic coordinates, their rates and
+    /// the aerodynamic lag states of unsteady strips.
     fn elastic_matrix(&mut self, v: f64) -> Result<DMatrix<f64>, FlutterError> {
         let layout = StateLayout::of(self.model);
         let n_e = layout.n_e;
-        let index =
-            |k: usize| if k < n_e { StateLayout::ELASTIC + k } else { layout.elastic_rate() + k - n_e };
+        let size = 2 * n_e + layout.n_lag;
+        let index = |k: usize| match k {
+            k if k < n_e => StateLayout::ELASTIC + k,
+            k if k < 2 * n_e => layout.elastic_rate() + k - n_e,
+            k => layout.lag() + k - 2 * n_e,
+        };
         let x0 = moving_at(self.model, v);
         let mut x = x0.clone();
         let mut f = DVector::zeros(layout.len());
-        let mut a = DMatrix::zeros(2 * n_e, 2 * n_e);
-        for k in 0..2 * n_e {
+        let mut a = DMatrix::zeros(size, size);
+        for k in 0..size {
             let i = index(k);
             let column = central_difference(STEP, 1.0, |h| {
                 x[i] = x0[i] + h;
                 rhs(self.model, &x, &Controls::default(), &self.env, 0.0, &mut self.scratch, &mut f)?;
-                Ok::<_, DynamicsError>(DVector::from_fn(2 * n_e, |r, _| f[index(r)]))
+                Ok::<_, DynamicsError>(DVector::from_fn(size, |r, _| f[index(r)]))
             })?;
             x[i] = x0[i];
             a.set_column(k, &column);
@@ -346,6 +395,25 @@ fn bisect(roots: &mut Roots, b: usize, interval: [(f64, Complex<f64>); 2]) -> Re
     Ok(Crossing { branch: b, speed_m_s: hi, frequency_rad_s: r_hi.im.abs() })
 }
 
+impl Roots<'_> {
+    /// The free aircraft's trim in level flight at speed `v` and the sweep's altitude.
+    fn trimmed_at(&self, v: f64) -> Result<(DVector<f64>, Controls), FlutterError> {
+        let altitude_m = self.trim_altitude_m.unwrap_or_default();
+        let request = TrimRequest {
+            mach: v / isa(altitude_m).speed_of_sound_m_s,
+            altitude_m,
+            atmosphere: self.env.atmosphere,
+            ..TrimRequest::default()
+        };
+        let trim = trim_level_flight(self.model, &request)
+            .map_err(|e| FlutterError::Request(format!("trim at {v} m/s and {altitude_m} m: {e}")))?;
+        Ok((trim.state, trim.controls))
+    }
+}
+
+/// Relative step of the free aircraft's linearization (that of `gtm linearize`).
+const LINEARIZATION_STEP: f64 = 1e-6;
+
 /// The undeformed clamped model's state with its body moving at `v` along body x.
 fn moving_at(model: &Model, v: f64) -> DVector<f64> {
     let layout = StateLayout::of(model);
@@ -354,16 +422,17 @@ fn moving_at(model: &Model, v: f64) -> DVector<f64> {
     x
 }
 
-/// V_D = √(2 q_D/ρ) from the static divergence pressure.
-fn divergence_speed(
-    model: &Model,
-    env: &Environment,
-    request: &FlutterRequest,
-) -> Result<Option<f64>, FlutterError> {
+/// V_D = √(2 q_D/ρ) from the static divergence pressure: about the undeformed wing at the
+/// highest speed, or about the free aircraft's trim there with its body held.
+fn divergence_speed(roots: &mut Roots, request: &FlutterRequest) -> Result<Option<f64>, FlutterError> {
     if request.density_kg_m3 == 0.0 {
         return Ok(None);
     }
-    let x0 = moving_at(model, request.speeds_m_s[request.speeds_m_s.len() - 1]);
-    let q_d = divergence_dynamic_pressure(model, &x0, env)?;
+    let v = request.speeds_m_s[request.speeds_m_s.len() - 1];
+    let x0 = match roots.trim_altitude_m {
+        None => moving_at(roots.model, v),
+        Some(_) => roots.trimmed_at(v)?.0,
+    };
+    let q_d = divergence_dynamic_pressure(roots.model, &x0, &roots.env)?;
     Ok(q_d.map(|q| (2.0 * q / request.density_kg_m3).sqrt()))
 }

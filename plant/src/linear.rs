@@ -12,7 +12,9 @@ use std::fmt;
 
 use nalgebra::{Complex, DMatrix, DVector, Schur};
 
-use crate::dynamics::{force_balance, rhs, Controls, DynamicsError, Environment, Scratch, StateLayout};
+use crate::dynamics::{
+    force_balance, rhs, settle_lag_states, Controls, DynamicsError, Environment, Scratch, StateLayout,
+};
 use crate::linalg::central_difference;
 use crate::model::Model;
 
@@ -137,13 +139,22 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Eigenvalue>, EigenError> {
             values.push(Complex::new(a[(block[0], block[0])], 0.0));
             continue;
         }
-        let sub = DMatrix::from_fn(block.len(), block.len(), |i, j| a[(block[i], block[j])]);
-        let schur =
-            Schur::try_new(balance(sub), f64::EPSILON, 10_000).ok_or(EigenError { block: block.len() })?;
-        values.extend(schur.complex_eigenvalues().iter().copied());
+        let sub = balance(DMatrix::from_fn(block.len(), block.len(), |i, j| a[(block[i], block[j])]));
+        match Schur::try_new(sub.clone(), f64::EPSILON, 10_000) {
+            Some(schur) => values.extend(schur.complex_eigenvalues().iter().copied()),
+            None => values.extend(faer_eigenvalues(&sub).ok_or(EigenError { block: block.len() })?),
+        }
     }
     values.sort_by(|x, y| x.norm().total_cmp(&y.norm()).then(x.im.total_cmp(&y.im)));
     Ok(values.into_iter().map(|value| Eigenvalue { value }).collect())
+}
+
+/// The eigenvalues by faer's Hessenberg QR with aggressive early deflation: where nalgebra's
+/// Schur iteration gives up (larger blocks, such as those of unsteady strips' lag states).
+fn faer_eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+    let m = faer::Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)]);
+    let values = m.eigenvalues().ok()?;
+    Some(values.iter().map(|l| Complex::new(l.re, l.im)).collect())
 }
 
 /// The strongly connected components of the graph with an edge j → i where a[i, j] ≠ 0:
@@ -266,6 +277,7 @@ pub fn divergence_dynamic_pressure(
         let i = StateLayout::ELASTIC + k;
         let column = central_difference(1e-6, 1.0, |h| {
             x[i] = x0[i] + h;
+            settle_lag_states(model, &mut x, &Controls::default(), env, &mut scratch)?;
             force_balance(model, &x, &Controls::default(), env, 0.0, &mut scratch)?;
             Ok::<_, DynamicsError>(scratch.balance().rows(6, n_e).into_owned())
         })?;

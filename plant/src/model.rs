@@ -7,7 +7,7 @@ use std::fmt;
 
 use nalgebra::DMatrix;
 
-use crate::aero::{AeroGeometryError, StripSet};
+use crate::aero::{AeroGeometryError, StripSet, StripTheory};
 use crate::data::AircraftData;
 use crate::dynamics::{BeamSensor, Engine};
 use crate::modal::{modal_projection, vacuum_modes_of, ModalError, VacuumModes};
@@ -40,6 +40,9 @@ pub struct ModelOptions {
     pub aero_quadrature: QuadratureOptions,
     /// Modal structural damping ratio ζ_s of every elastic vacuum mode (0, as in the paper).
     pub structural_damping_ratio: f64,
+    /// The strip aerodynamics: the paper's quasi-steady strips (default) or unsteady ones
+    /// with their lag states (docs/model.md §17).
+    pub strip_theory: StripTheory,
 }
 
 impl Default for ModelOptions {
@@ -50,6 +53,7 @@ impl Default for ModelOptions {
             quadrature: QuadratureOptions::default(),
             aero_quadrature: QuadratureOptions::aerodynamic(),
             structural_damping_ratio: 0.0,
+            strip_theory: StripTheory::QuasiSteady,
         }
     }
 }
@@ -153,8 +157,14 @@ impl Model {
         options.validate()?;
         data.validate("model data").map_err(ModelError::Data)?;
         let structure = Structure::build(&data, options.n_shape, &options.quadrature);
-        let aero = StripSet::build(&data, &structure, &options.aero_quadrature, options.n_shape)
-            .map_err(ModelError::Aero)?;
+        let aero = StripSet::build(
+            &data,
+            &structure,
+            &options.aero_quadrature,
+            options.n_shape,
+            options.strip_theory,
+        )
+        .map_err(ModelError::Aero)?;
         let engines = Engine::all(&data, &structure);
         let sensors = BeamSensor::all(&data, &structure);
         let model = Self::with_modes(data, options, structure, aero, engines, sensors, None)?;

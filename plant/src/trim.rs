@@ -11,7 +11,8 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::atmosphere::isa;
 use crate::dynamics::{
-    force_balance, Atmosphere, ControlLimits, Controls, DynamicsError, Environment, Scratch, StateLayout,
+    force_balance, settle_lag_states, Atmosphere, ControlLimits, Controls, DynamicsError, Environment,
+    Scratch, StateLayout,
 };
 use crate::frames::STANDARD_GRAVITY;
 use crate::linalg::central_difference;
@@ -136,6 +137,18 @@ struct LevelFlight<'m> {
 }
 
 impl LevelFlight<'_> {
+    /// The state and controls of unknowns z, unsteady strips' lag states at their steady values.
+    fn steady_state(
+        &self,
+        z: &DVector<f64>,
+        env: &Environment,
+        scratch: &mut Scratch,
+    ) -> Result<(DVector<f64>, Controls), DynamicsError> {
+        let (mut x, u) = self.state(z);
+        settle_lag_states(self.model, &mut x, &u, env, scratch)?;
+        Ok((x, u))
+    }
+
     fn state(&self, z: &DVector<f64>) -> (DVector<f64>, Controls) {
         let theta = z[0];
         let mut x = DVector::zeros(self.layout.len());
@@ -157,7 +170,7 @@ impl LevelFlight<'_> {
         scratch: &mut Scratch,
         weight: f64,
     ) -> Result<DVector<f64>, DynamicsError> {
-        let (x, u) = self.state(z);
+        let (x, u) = self.steady_state(z, env, scratch)?;
         force_balance(self.model, &x, &u, env, 0.0, scratch)?;
         let b = scratch.balance();
         let n_e = self.layout.n_e;
@@ -278,7 +291,7 @@ fn finish(
     scratch: &mut Scratch,
     limits: &ControlLimits,
 ) -> Result<Trim, TrimError> {
-    let (state, controls) = flight.state(&z);
+    let (state, controls) = flight.steady_state(&z, env, scratch)?;
     if let Some((control, value, range)) = limits.violation(controls.to_array()) {
         return Err(TrimError::OutsideLimits { control, value, range });
     }

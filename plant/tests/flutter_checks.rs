@@ -2,29 +2,15 @@
 //! roots on the imaginary axis stay neutral, the branches start at the vacuum modes and are
 //! followed by continuity, and the Goland and HALE wings' flutter and divergence speeds.
 
-use nalgebra::DVector;
-use plant::dynamics::{Atmosphere, Controls, Environment, StateLayout};
-use plant::flutter::{flutter_sweep, FlutterAnalysis, FlutterRequest};
-use plant::integrate::Rk4;
+use plant::flutter::{flutter_sweep, FlutterRequest};
 use plant::{sample, Model, ModelOptions, Support};
+
+#[path = "support/flutter.rs"]
+mod flutter_support;
+use flutter_support::{report, simulated_growth_rate};
 
 fn clamped(data: plant::data::AircraftData, n: usize) -> Model {
     Model::build(data, ModelOptions { support: Support::Clamped, ..ModelOptions::with_n(n) }).unwrap()
-}
-
-fn report(name: &str, a: &FlutterAnalysis) {
-    println!("{name} at ρ = {} kg/m³:", a.request.density_kg_m3);
-    for c in &a.crossings {
-        let b = &a.branches[c.branch];
-        println!(
-            "  crossing of branch {} (vacuum mode {}, {:.2} rad/s, {}) at {:.3} m/s, {:.3} rad/s",
-            c.branch, b.vacuum_mode, b.vacuum_rad_s, b.description, c.speed_m_s, c.frequency_rad_s
-        );
-    }
-    println!(
-        "  divergence {:?} m/s; unstable at the lowest speed: {:?}",
-        a.divergence_speed_m_s, a.unstable_at_lowest_speed
-    );
 }
 
 #[test]
@@ -86,43 +72,17 @@ fn the_hale_wing_flutters_below_its_divergence_speed() {
     assert!((real.speed_m_s / divergence - 1.0).abs() < 1e-3, "{real:?} against {divergence}");
 }
 
-/// The envelope growth rate of the elastic coordinates of the clamped `model` flown at `v`
-/// from a small deformation: ln(peak over the last window / peak over an earlier one) / Δt,
-/// RK4 at 0.1 ms.
-fn simulated_growth_rate(model: &Model, density: f64, v: f64, seconds: f64) -> f64 {
-    let layout = StateLayout::of(model);
-    let mut x = DVector::zeros(layout.len());
-    x[layout.linear_velocity()] = v;
-    for k in 0..layout.n_e {
-        x[StateLayout::ELASTIC + k] = 1e-6;
-    }
-    let env = Environment {
-        atmosphere: Atmosphere::Constant { density_kg_m3: density },
-        gravity: false,
-        ..Environment::default()
-    };
-    let (h, window) = (1e-4, 0.5);
-    let steps = (seconds / h).round() as usize;
-    let per_window = (window / h).round() as usize;
-    let mut peaks = vec![0.0_f64; steps / per_window];
-    let mut rk4 = Rk4::new(model);
-    for k in 0..peaks.len() * per_window {
-        rk4.step(model, &mut x, &Controls::default(), &env, k as f64 * h, h).unwrap();
-        let size = x.rows(StateLayout::ELASTIC, layout.n_e).amax();
-        peaks[k / per_window] = peaks[k / per_window].max(size);
-    }
-    let (early, late) = (peaks.len() / 2, peaks.len() - 1);
-    (peaks[late] / peaks[early]).ln() / ((late - early) as f64 * window)
-}
-
 #[test]
 fn the_simulated_goland_wing_grows_above_its_flutter_speed_at_the_eigenvalues_rate() {
     let model = clamped(sample::goland(), 6);
     let sweep = flutter_sweep(&model, &FlutterRequest::every(1.225, 5.0, 120.0, 5.0)).unwrap();
     let flutter = sweep.flutter().expect("flutter");
     let (below, above) = (0.95 * flutter.speed_m_s, 1.05 * flutter.speed_m_s);
-    let at = flutter_sweep(&model, &FlutterRequest { density_kg_m3: 1.225, speeds_m_s: vec![below, above] })
-        .unwrap();
+    let at = flutter_sweep(
+        &model,
+        &FlutterRequest { density_kg_m3: 1.225, speeds_m_s: vec![below, above], trim_altitude_m: None },
+    )
+    .unwrap();
     let rate = |k: usize| at.branches[flutter.branch].roots[k].re;
     let grown = simulated_growth_rate(&model, 1.225, above, 6.0);
     let decayed = simulated_growth_rate(&model, 1.225, below, 6.0);
@@ -140,10 +100,19 @@ fn the_simulated_goland_wing_grows_above_its_flutter_speed_at_the_eigenvalues_ra
 fn a_bad_request_is_refused_with_the_reason() {
     let model = clamped(sample::goland(), 2);
     for (request, reason) in [
-        (FlutterRequest { density_kg_m3: -1.0, speeds_m_s: vec![1.0, 2.0] }, "density"),
-        (FlutterRequest { density_kg_m3: 1.0, speeds_m_s: vec![1.0] }, "two"),
-        (FlutterRequest { density_kg_m3: 1.0, speeds_m_s: vec![2.0, 1.0] }, "increase"),
-        (FlutterRequest { density_kg_m3: 1.0, speeds_m_s: vec![0.0, 1.0] }, "positive"),
+        (
+            FlutterRequest { density_kg_m3: -1.0, speeds_m_s: vec![1.0, 2.0], trim_altitude_m: None },
+            "density",
+        ),
+        (FlutterRequest { density_kg_m3: 1.0, speeds_m_s: vec![1.0], trim_altitude_m: None }, "two"),
+        (
+            FlutterRequest { density_kg_m3: 1.0, speeds_m_s: vec![2.0, 1.0], trim_altitude_m: None },
+            "increase",
+        ),
+        (
+            FlutterRequest { density_kg_m3: 1.0, speeds_m_s: vec![0.0, 1.0], trim_altitude_m: None },
+            "positive",
+        ),
     ] {
         let e = flutter_sweep(&model, &request).unwrap_err().to_string();
         assert!(e.contains(reason), "{e}");
@@ -151,7 +120,7 @@ fn a_bad_request_is_refused_with_the_reason() {
     let free = Model::build(sample::goland(), ModelOptions::with_n(2));
     if let Ok(free) = free {
         let e = flutter_sweep(&free, &FlutterRequest::every(1.0, 1.0, 2.0, 1.0)).unwrap_err().to_string();
-        assert!(e.contains("clamped"), "{e}");
+        assert!(e.contains("trim altitude"), "{e}");
     }
 }
 

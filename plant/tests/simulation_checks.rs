@@ -671,3 +671,46 @@ fn a_very_flexible_aircraft_follows_the_reference() {
     );
     assert!(worst < 0.01 * peak && elastic_worst < 0.01 * elastic_peak);
 }
+
+/// Unsteady strips (docs/model.md §17): the multi-rate integrator carries the lag states (on
+/// the main thread, exact in their decay) and the apparent mass (in its modal frame); its
+/// doublet converges to RK4 over the whole state, lag states included, at second order.
+#[test]
+fn multirate_flies_unsteady_strips_as_the_reference_does() {
+    let options =
+        ModelOptions { strip_theory: plant::aero::StripTheory::Unsteady, ..ModelOptions::with_n(2) };
+    let model = Model::build(sample::gtm().unwrap(), options).unwrap();
+    let t = trimmed(&model);
+    let layout = StateLayout::of(&model);
+    let lag = t.state.rows(layout.lag(), layout.n_lag);
+    // At trim the lag states are the strips' steady angles of attack (the fin's are zero).
+    assert!(layout.n_lag > 0 && lag.amax() > 1e-3 && lag.amax() < 0.2, "trim lag states {lag}");
+    let env = Environment::default();
+    let (duration, h_ref) = (2.0_f64, 2.5e-5);
+    let mut reference = t.state.clone();
+    let mut rk4 = Rk4::new(&model);
+    for k in 0..(duration / h_ref).round() as usize {
+        let time = k as f64 * h_ref;
+        rk4.step(&model, &mut reference, &doublet(&t.controls, time), &env, time, h_ref).unwrap();
+    }
+    let lag_moved = (reference.rows(layout.lag(), layout.n_lag) - lag).amax();
+    let mut errors = Vec::new();
+    for rate in [1000.0, 2000.0] {
+        let options = MultiRateOptions { coupling_rate_hz: rate, ..MultiRateOptions::default() };
+        let x = fly_multirate(&model, &t.state, &t.controls, &env, options, duration, |s| {
+            doublet(&t.controls, s)
+        })
+        .pop()
+        .unwrap();
+        let part = |from: usize, len: usize| (x.rows(from, len) - reference.rows(from, len)).amax();
+        let e = (
+            part(StateLayout::ELASTIC, layout.n_e),
+            part(layout.lag(), layout.n_lag),
+            (x[4] - reference[4]).abs(),
+        );
+        println!("unsteady strips, {rate} Hz against RK4 at {h_ref} s: |dq_e| {:.3e}, |dlag| {:.3e} (moved {lag_moved:.3e}), |dtheta| {:.3e}", e.0, e.1, e.2);
+        errors.push(e);
+    }
+    assert!(errors[1].0 < errors[0].0 / 3.0 && errors[1].1 < errors[0].1 / 3.0, "{errors:?}");
+    assert!(errors[0].1 < 1e-2 * lag_moved && errors[0].2 < 1e-5, "{errors:?}");
+}

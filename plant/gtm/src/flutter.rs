@@ -1,5 +1,7 @@
-//! `gtm flutter`: a clamped sample wing's elastic roots over airspeed (docs/model.md §16):
-//! the crossings and the divergence speed as a table or JSON, the V–g and V–f diagrams.
+//! `gtm flutter`: the elastic roots of a clamped sample wing, or of the free GTM about its
+//! trim, over airspeed or dynamic pressure (docs/model.md §16), with quasi-steady or unsteady
+//! strips (§17): the crossings and the divergence speed as a table or JSON, the V–g and V–f
+//! diagrams.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -8,6 +10,8 @@ use serde_json::json;
 
 use super::CliError;
 use crate::plot::{curve_panels, Curve, CurvePanel};
+use plant::aero::StripTheory;
+use plant::data::AircraftData;
 use plant::flutter::{flutter_sweep, FlutterAnalysis, FlutterRequest};
 use plant::{sample, Model, ModelOptions, Support};
 
@@ -18,6 +22,17 @@ pub enum Wing {
     Goland,
     /// `sample::hale_wing()`.
     Hale,
+    /// The free notional GTM, trimmed in level flight at each speed.
+    Gtm,
+}
+
+/// What the sweep steps through: airspeeds, or dynamic pressures at the sweep's density.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Sweep {
+    /// FROM:TO:STEP, m/s.
+    Speeds([f64; 3]),
+    /// FROM:TO:STEP, Pa.
+    Pressures([f64; 3]),
 }
 
 /// Arguments of `gtm flutter`.
@@ -31,8 +46,10 @@ pub struct FlutterArgs {
     pub density: Option<f64>,
     /// Or the ISA altitude whose density to take, m.
     pub altitude_m: Option<f64>,
-    /// Speeds: from, to, step, m/s.
-    pub speeds: [f64; 3],
+    /// Speeds or dynamic pressures: from, to, step.
+    pub sweep: Sweep,
+    /// The strip aerodynamics.
+    pub strip_theory: StripTheory,
     /// JSON instead of text.
     pub json: bool,
     /// SVG file for the V–g and V–f diagrams.
@@ -41,40 +58,58 @@ pub struct FlutterArgs {
 
 /// Runs the sweep and returns what it prints.
 pub fn run_flutter(args: &FlutterArgs) -> Result<String, CliError> {
-    let [from, to, step] = args.speeds;
+    let (name, [from, to, step]) = match args.sweep {
+        Sweep::Speeds(range) => ("--speeds", range),
+        Sweep::Pressures(range) => ("--pressures", range),
+    };
     if !(from.is_finite() && to.is_finite() && step.is_finite() && from > 0.0 && to > from && step > 0.0) {
         return Err(CliError::Argument {
-            name: "--speeds",
+            name,
             reason: format!("{from}:{to}:{step}: needs 0 < from < to and a positive step"),
         });
     }
     if (to - from) / step > 10_000.0 {
-        return Err(CliError::Argument {
-            name: "--speeds",
-            reason: format!("{step} m/s: more than 10 000 speeds"),
-        });
+        return Err(CliError::Argument { name, reason: format!("{step}: more than 10 000 points") });
     }
-    let (data, own_density) = match args.wing {
-        Wing::Goland => (sample::goland(), 1.225),
-        Wing::Hale => (sample::hale_wing(), 0.0889),
-    };
-    let model =
-        Model::build(data, ModelOptions { support: Support::Clamped, ..ModelOptions::with_n(args.n) })?;
-    let density = match (args.density, args.altitude_m) {
-        (Some(rho), _) => rho,
-        (None, Some(h)) => {
-            use plant::atmosphere::{isa, CEILING_M, FLOOR_M};
-            if !(h.is_finite() && (FLOOR_M..=CEILING_M).contains(&h)) {
+    let altitude = args.altitude_m.map(checked_altitude).transpose()?;
+    let strips =
+        |support| ModelOptions { support, strip_theory: args.strip_theory, ..ModelOptions::with_n(args.n) };
+    let (model, mut request) = match args.wing {
+        Wing::Gtm => {
+            if args.density.is_some() {
                 return Err(CliError::Argument {
-                    name: "--altitude-m",
-                    reason: format!("{h}: must be {FLOOR_M} to {CEILING_M} m (the ISA modelled)"),
+                    name: "--density",
+                    reason: "the GTM is trimmed at an altitude: give --altitude-m (9144 m when absent)"
+                        .into(),
                 });
             }
-            isa(h).density_kg_m3
+            let model = Model::build(AircraftData::from_file_or_gtm(None)?, strips(Support::Free))?;
+            (model, FlutterRequest::trimmed(altitude.unwrap_or(9144.0), from, to, step))
         }
-        (None, None) => own_density,
+        Wing::Goland | Wing::Hale => {
+            let (data, own_density) = match args.wing {
+                Wing::Goland => (sample::goland(), 1.225),
+                _ => (sample::hale_wing(), 0.0889),
+            };
+            let density = match (args.density, altitude) {
+                (Some(rho), _) => rho,
+                (None, Some(h)) => plant::atmosphere::isa(h).density_kg_m3,
+                (None, None) => own_density,
+            };
+            (Model::build(data, strips(Support::Clamped))?, FlutterRequest::every(density, from, to, step))
+        }
     };
-    let request = FlutterRequest::every(density, from, to, step);
+    if let Sweep::Pressures(_) = args.sweep {
+        // The same points in dynamic pressure, q̄ = ½ ρ V², taken to speeds.
+        let rho = request.density_kg_m3;
+        if rho <= 0.0 {
+            return Err(CliError::Argument {
+                name,
+                reason: "a dynamic-pressure sweep needs a positive density".into(),
+            });
+        }
+        request.speeds_m_s.iter_mut().for_each(|q| *q = (2.0 * *q / rho).sqrt());
+    }
     let analysis = flutter_sweep(&model, &request).map_err(|e| CliError::output("gtm flutter", e))?;
     if let Some(path) = &args.plot {
         diagrams(&analysis, path)?;
@@ -82,18 +117,40 @@ pub fn run_flutter(args: &FlutterArgs) -> Result<String, CliError> {
     Ok(if args.json { as_json(&model, &analysis) } else { as_text(&model, &analysis) })
 }
 
+/// An ISA altitude the model covers.
+fn checked_altitude(h: f64) -> Result<f64, CliError> {
+    use plant::atmosphere::{CEILING_M, FLOOR_M};
+    if !(h.is_finite() && (FLOOR_M..=CEILING_M).contains(&h)) {
+        return Err(CliError::Argument {
+            name: "--altitude-m",
+            reason: format!("{h}: must be {FLOOR_M} to {CEILING_M} m (the ISA modelled)"),
+        });
+    }
+    Ok(h)
+}
+
+/// How the model is held: clamped, or free about its trim at an altitude.
+fn support_text(a: &FlutterAnalysis) -> String {
+    match a.request.trim_altitude_m {
+        Some(h) => format!("free, trimmed in level flight at {h} m"),
+        None => "clamped".into(),
+    }
+}
+
 fn as_text(model: &Model, a: &FlutterAnalysis) -> String {
     let mut out = String::new();
     let speeds = &a.request.speeds_m_s;
     let _ = writeln!(
         out,
-        "{} clamped, n = {}, ρ = {} kg/m³, {} speeds from {} to {} m/s (quasi-steady strips)",
+        "{} {}, n = {}, ρ = {} kg/m³, {} speeds from {} to {} m/s ({} strips)",
         model.data.name,
+        support_text(a),
         model.options.n_shape,
         a.request.density_kg_m3,
         speeds.len(),
         speeds[0],
-        speeds[speeds.len() - 1]
+        speeds[speeds.len() - 1],
+        model.options.strip_theory.name()
     );
     match a.flutter() {
         Some(f) => {
@@ -146,7 +203,8 @@ fn as_json(model: &Model, a: &FlutterAnalysis) -> String {
         "data": model.data.name,
         "n": model.options.n_shape,
         "density_kg_m3": a.request.density_kg_m3,
-        "aerodynamics": "quasi-steady",
+        "aerodynamics": model.options.strip_theory.name(),
+        "support": support_text(a),
         "speeds_m_s": a.request.speeds_m_s,
         "flutter": a.flutter().as_ref().map(crossing),
         "crossings": a.crossings.iter().map(crossing).collect::<Vec<_>>(),

@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use gtm::compare::{run_compare, CompareArgs};
 use gtm::flight::FlightArgs;
-use gtm::flutter::{run_flutter, FlutterArgs, Wing};
+use gtm::flutter::{run_flutter, FlutterArgs, Sweep, Wing};
 use gtm::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
 use gtm::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use gtm::modes::{run_modes, ModesArgs};
@@ -18,6 +18,7 @@ use gtm::sim::run_sim;
 use gtm::supervise::{Policy, RestartPolicy};
 use gtm::swap::{run_swap, SwapArgs};
 use gtm::trim::run_trim;
+use plant::aero::StripTheory;
 use schemas::config::Law;
 
 /// The flexible Generic Transport Model (Tuzcu & Nguyen, AIAA 2010-2622).
@@ -84,12 +85,17 @@ enum Command {
         #[arg(long, value_name = "FILE.svg")]
         plot: Option<PathBuf>,
     },
-    /// Flutter of a clamped sample wing (docs/model.md §16): its elastic roots followed over
-    /// airspeed, the first crossing into instability, the divergence speed.
+    /// Flutter of a clamped sample wing or of the free GTM about its trim (docs/model.md §16):
+    /// the elastic roots followed over airspeed, the first crossing into instability, the
+    /// divergence speed.
     Flutter {
-        /// The wing: goland (Goland 1945, sea level) or hale (Patil–Hodges–Cesnik, 20 km).
+        /// The wing: goland (Goland 1945, sea level), hale (Patil–Hodges–Cesnik, 20 km), or gtm
+        /// (the free notional GTM, trimmed at --altitude-m, 9144 m when absent).
         #[arg(long, value_enum, default_value_t = WingName::Goland)]
         wing: WingName,
+        /// Strip aerodynamics (docs/model.md §17).
+        #[arg(long, value_enum, default_value_t = StripsName::QuasiSteady)]
+        strips: StripsName,
         /// Shape functions per displacement, 1–12.
         #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u8).range(1..=12))]
         n: u8,
@@ -100,9 +106,12 @@ enum Command {
         #[arg(long)]
         altitude_m: Option<f64>,
         /// Speeds FROM:TO:STEP, m/s (the wing's own range when absent: 5:300:5 for Goland's,
-        /// 1:60:0.5 for the HALE).
+        /// 1:60:0.5 for the HALE, 150:290:10 for the GTM).
         #[arg(long, value_name = "FROM:TO:STEP", value_parser = parse_speeds)]
         speeds: Option<[f64; 3]>,
+        /// Or dynamic pressures FROM:TO:STEP, Pa, at the sweep's density.
+        #[arg(long, value_name = "FROM:TO:STEP", value_parser = parse_speeds, conflicts_with = "speeds")]
+        pressures: Option<[f64; 3]>,
         /// Output format.
         #[arg(long, value_enum, default_value_t = Format::Text)]
         format: Format,
@@ -261,6 +270,14 @@ enum Command {
 enum WingName {
     Goland,
     Hale,
+    Gtm,
+}
+
+/// `gtm flutter --strips`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum StripsName {
+    QuasiSteady,
+    Unsteady,
 }
 
 /// `FROM:TO:STEP` as three numbers.
@@ -290,17 +307,26 @@ fn main() -> ExitCode {
             count,
             plot,
         }),
-        Command::Flutter { wing, n, density, altitude_m, speeds, format, plot } => {
+        Command::Flutter { wing, strips, n, density, altitude_m, speeds, pressures, format, plot } => {
             let (wing, own) = match wing {
                 WingName::Goland => (Wing::Goland, [5.0, 300.0, 5.0]),
                 WingName::Hale => (Wing::Hale, [1.0, 60.0, 0.5]),
+                WingName::Gtm => (Wing::Gtm, [150.0, 290.0, 10.0]),
+            };
+            let sweep = match pressures {
+                Some(range) => Sweep::Pressures(range),
+                None => Sweep::Speeds(speeds.unwrap_or(own)),
             };
             run_flutter(&FlutterArgs {
                 wing,
                 n: usize::from(n),
                 density,
                 altitude_m,
-                speeds: speeds.unwrap_or(own),
+                sweep,
+                strip_theory: match strips {
+                    StripsName::QuasiSteady => StripTheory::QuasiSteady,
+                    StripsName::Unsteady => StripTheory::Unsteady,
+                },
                 json: format == Format::Json,
                 plot,
             })

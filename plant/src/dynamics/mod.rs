@@ -9,6 +9,9 @@
 //!   ṗ_v = −ω × p_v + F,  ṗ_ω = −v × p_v − ω × p_ω + M_o,  ṗ_e = ∂T/∂q_e − K q_e − D q̇_e + Q_e,
 //!
 //! integrated in velocity form M V̇ = ṗ − Ṁ V, with Ṙ = C(Θ)ᵀ v, Θ̇ = E(Θ)⁻¹ ω, q̇_e = V_e.
+//!
+//! With unsteady strips (docs/model.md §17) the state ends with the aerodynamic lag states
+//! λ = [λ₁; λ₂] (two per strip), λ̇ from the strips, and the apparent mass ρ M_a joins M.
 
 mod loads;
 mod outputs;
@@ -27,17 +30,20 @@ use crate::linalg::{cholesky_in_place, cholesky_solve_in_place};
 use crate::model::{Model, Support};
 use crate::structure::mass::MassTerms;
 
-/// Where each part of the state vector sits, for N_e elastic coordinates.
+/// Where each part of the state vector sits, for N_e elastic coordinates and N_λ aerodynamic
+/// lag states.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct StateLayout {
     /// Number of elastic coordinates N_e.
     pub n_e: usize,
+    /// Number of aerodynamic lag states N_λ (two per strip with unsteady strips, else 0).
+    pub n_lag: usize,
 }
 
 impl StateLayout {
     /// Layout of `model`'s state.
     pub fn of(model: &Model) -> Self {
-        Self { n_e: model.n_e() }
+        Self { n_e: model.n_e(), n_lag: model.aero.lag_states() }
     }
 
     /// N = 6 + N_e generalized velocities.
@@ -45,9 +51,9 @@ impl StateLayout {
         6 + self.n_e
     }
 
-    /// Length of the state vector, 2N.
+    /// Length of the state vector, 2N + N_λ.
     pub fn len(&self) -> usize {
-        2 * self.n_dof()
+        2 * self.n_dof() + self.n_lag
     }
 
     /// Always false (a state has at least the rigid-body part).
@@ -82,6 +88,12 @@ impl StateLayout {
         self.n_dof() + 6
     }
 
+    /// Offset of the lag states λ = [λ₁; λ₂] (N_λ): strip k's λ₁ at `lag() + k`, its λ₂ at
+    /// `lag() + N_λ/2 + k`.
+    pub fn lag(&self) -> usize {
+        2 * self.n_dof()
+    }
+
     /// Names of the state variables, with units.
     pub fn names(&self) -> Vec<String> {
         let mut names: Vec<String> =
@@ -91,6 +103,10 @@ impl StateLayout {
             ["u_m_s", "v_m_s", "w_m_s", "p_rad_s", "q_rad_s", "r_rad_s"].iter().map(|s| s.to_string()),
         );
         names.extend((0..self.n_e).map(|k| format!("qe{k}_dot")));
+        let strips = self.n_lag / 2;
+        for i in 1..=2 {
+            names.extend((0..strips).map(|k| format!("lag{i}_strip{k}_rad")));
+        }
         names
     }
 }
@@ -193,7 +209,7 @@ pub enum DynamicsError {
     SingularMass,
     /// The state vector has the wrong length.
     StateLength {
-        /// Expected 2N.
+        /// Expected 2N + N_λ.
         expected: usize,
         /// Given.
         found: usize,
@@ -232,6 +248,8 @@ pub struct Scratch {
     kinetic_gradient: DVector<f64>,
     elastic_rhs: DVector<f64>,
     loads: GeneralizedForce,
+    /// Air density of the last evaluation, kg/m³ (0 without aerodynamics).
+    density: f64,
     aero: AeroScratch,
     strip_points: Vec<Vector3<f64>>,
     strip_wind: Vec<Vector3<f64>>,
@@ -256,6 +274,7 @@ impl Scratch {
             kinetic_gradient: DVector::zeros(n_e),
             elastic_rhs: DVector::zeros(n_e),
             loads: GeneralizedForce::zeros(n_e),
+            density: 0.0,
             aero: AeroScratch::new(&model.aero),
             strip_points: vec![Vector3::zeros(); strips],
             strip_wind: vec![Vector3::zeros(); strips],
@@ -270,6 +289,12 @@ impl Scratch {
     /// out += α (M(q_e) − M₀) a at the q_e of the last evaluation.
     pub fn add_mass_change_times(&self, model: &Model, alpha: f64, a: &DVector<f64>, out: &mut DVector<f64>) {
         model.structure.mass.add_change_times(&self.mass_terms, alpha, a, out);
+    }
+
+    /// The strips' working vectors of the last evaluation (the unsteady strips' lag rates and
+    /// three-quarter-chord angles).
+    pub fn aero(&self) -> &AeroScratch {
+        &self.aero
     }
 
     /// f − ṀV = M V̇ of the last evaluation (by [`force_balance`] or [`rhs`]): zero in steady
@@ -325,6 +350,7 @@ fn unpack(model: &Model, x: &DVector<f64>, scratch: &mut Scratch) -> Result<Rigi
 /// Σ m p × g_b = c(q_e) × g_b, Σ m Pᵀ g_b = S₁ᵀ g_b with g_b = g C(Θ) e_Z.
 fn applied_loads(
     model: &Model,
+    x: &DVector<f64>,
     s: &RigidState,
     u: &Controls,
     env: &Environment,
@@ -333,6 +359,7 @@ fn applied_loads(
 ) {
     let loads = &mut scratch.loads;
     loads.clear();
+    scratch.density = 0.0;
     let c = s.direction_cosines();
     let mass = &model.structure.mass;
     if env.gravity {
@@ -345,6 +372,7 @@ fn applied_loads(
         engine.add_thrust(u.thrust_n, &scratch.q, loads);
     }
     if !env.aerodynamics || model.aero.is_empty() {
+        scratch.aero.clear_lag_rate();
         return;
     }
     let wind_origin = env.wind.map(|w| c * w.velocity_ned(&s.position, t)).unwrap_or_default();
@@ -359,9 +387,10 @@ fn applied_loads(
         }
         None => None,
     };
-    let flow =
-        Flow { density_kg_m3: env.atmosphere.density(-s.position.z), wind_body, airspeed_m_s: airspeed };
-    let motion = StripMotion { q: &scratch.q, q_dot: &scratch.q_dot, v: &s.v, omega: &s.omega };
+    scratch.density = env.atmosphere.density(-s.position.z);
+    let flow = Flow { density_kg_m3: scratch.density, wind_body, airspeed_m_s: airspeed };
+    let lag = &x.as_slice()[2 * model.n_dof()..];
+    let motion = StripMotion { q: &scratch.q, q_dot: &scratch.q_dot, v: &s.v, omega: &s.omega, lag };
     add_strip_loads(&model.aero, &motion, &flow, &u.surfaces(), &mut scratch.aero, loads);
 }
 
@@ -377,7 +406,7 @@ pub fn force_balance(
     scratch: &mut Scratch,
 ) -> Result<(), DynamicsError> {
     let s = unpack(model, x, scratch)?;
-    applied_loads(model, &s, u, env, t, scratch);
+    applied_loads(model, x, &s, u, env, t, scratch);
     let mass = &model.structure.mass;
     mass.terms_into(&scratch.q, &scratch.q_dot, &mut scratch.mass_terms);
     mass.times(&scratch.mass_terms, &scratch.velocity, &mut scratch.momentum);
@@ -407,6 +436,29 @@ pub fn force_balance(
     Ok(())
 }
 
+/// Sets the lag states of `x` to their steady values at its motion, λ₁ = λ₂ = α_¾ of each strip
+/// (docs/model.md §17): the aerodynamic states of a trim, or of a state held steady. Nothing to
+/// do for quasi-steady strips.
+pub fn settle_lag_states(
+    model: &Model,
+    x: &mut DVector<f64>,
+    u: &Controls,
+    env: &Environment,
+    scratch: &mut Scratch,
+) -> Result<(), DynamicsError> {
+    let layout = StateLayout::of(model);
+    if layout.n_lag == 0 || !env.aerodynamics {
+        return Ok(());
+    }
+    force_balance(model, x, u, env, 0.0, scratch)?;
+    let strips = layout.n_lag / 2;
+    let alpha = scratch.aero.three_quarter_alpha();
+    for i in 0..2 {
+        x.rows_mut(layout.lag() + i * strips, strips).copy_from(alpha);
+    }
+    Ok(())
+}
+
 /// ẋ = g(x, u, t): the equations of motion of docs/model.md §7 (Eq. 35).
 pub fn rhs(
     model: &Model,
@@ -423,6 +475,12 @@ pub fn rhs(
     let n_e = layout.n_e;
     x_dot.fill(0.0);
     x_dot.rows_mut(StateLayout::ELASTIC, n_e).copy_from(&scratch.q_dot);
+    if layout.n_lag > 0 {
+        // M + ρ M_a (docs/model.md §17, Eq. U6) and λ̇ (Eq. U2).
+        let density = scratch.density;
+        scratch.mass.zip_apply(&model.aero.added_mass_per_density, |m, a| *m += density * a);
+        x_dot.rows_mut(layout.lag(), layout.n_lag).copy_from(scratch.aero.lag_rate());
+    }
     if model.options.support == Support::Clamped {
         scratch.mass_elastic.copy_from(&scratch.mass.view((6, 6), (n_e, n_e)));
         scratch.elastic_rhs.copy_from(&scratch.balance.rows(6, n_e));

@@ -67,7 +67,7 @@ pub struct DormandPrince {
 impl DormandPrince {
     /// Buffers for `model`.
     pub fn new(model: &Model, tolerances: Tolerances) -> Self {
-        let n = 2 * model.n_dof();
+        let n = crate::dynamics::StateLayout::of(model).len();
         DormandPrince {
             k: std::array::from_fn(|_| DVector::zeros(n)),
             stage: DVector::zeros(n),

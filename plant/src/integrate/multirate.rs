@@ -308,13 +308,17 @@ struct ModalFrame {
 }
 
 impl ModalFrame {
-    fn new(model: &Model, q_ref: &DVector<f64>) -> Result<Self, MultiRateError> {
+    /// The frame at deformation `q_ref`, with unsteady strips' apparent mass at `density`.
+    fn new(model: &Model, q_ref: &DVector<f64>, density: f64) -> Result<Self, MultiRateError> {
         let n_e = model.n_e();
         let mass = &model.structure.mass;
         let mut reference = MassTerms::new(n_e);
         mass.terms_into(q_ref, &DVector::zeros(n_e), &mut reference);
         let mut m_ref = mass.m0().clone();
         mass.assemble_into(&reference, &mut m_ref);
+        if model.aero.lag_states() > 0 {
+            m_ref += &model.aero.added_mass_per_density * density;
+        }
         let mut k = DMatrix::zeros(6 + n_e, 6 + n_e);
         k.view_mut((6, 6), (n_e, n_e)).copy_from(&model.structure.stiffness);
         let (values, phi) = symmetric_definite_eigen(&k, &m_ref).map_err(MultiRateError::Modal)?;
@@ -547,6 +551,8 @@ pub struct MultiRate {
     previous_elastic_forcing: Option<DVector<f64>>,
     /// The predicted (η, η̇) at the end of the step in progress; then its error.
     predicted: (DVector<f64>, DVector<f64>),
+    /// Unsteady strips' lag states and their driving three-quarter-chord angles.
+    lags: LagStates,
     /// Whether `modal` holds G at the current state (evaluated during the last step).
     forcing_ready: bool,
     previous_controls: Option<Controls>,
@@ -564,8 +570,13 @@ impl MultiRate {
         options: MultiRateOptions,
     ) -> Result<Self, MultiRateError> {
         check_options(model, &options)?;
-        let frame = ModalFrame::new(model, &x0.rows(StateLayout::ELASTIC, model.n_e()).into_owned())?;
         let layout = StateLayout::of(model);
+        let density = match env.aerodynamics {
+            true => env.atmosphere.density(-x0[StateLayout::POSITION + 2]),
+            false => 0.0,
+        };
+        let frame =
+            ModalFrame::new(model, &x0.rows(StateLayout::ELASTIC, model.n_e()).into_owned(), density)?;
         let macro_step = 1.0 / options.coupling_rate_hz;
         let mut scratch = Scratch::new(model);
         let feedback = aeroelastic_feedback(model, &frame, x0, u0, env, &mut scratch)?;
@@ -638,6 +649,7 @@ impl MultiRate {
             macro_propagator,
             previous_elastic_forcing: None,
             predicted: (DVector::zeros(n_e), DVector::zeros(n_e)),
+            lags: LagStates::new(x0.rows(layout.lag(), layout.n_lag).into_owned()),
             forcing_ready: false,
             previous_controls: None,
             control_change: DVector::zeros(n),
@@ -789,6 +801,7 @@ impl MultiRate {
         // predicted elastic state (this step's forcing held over H), corrected with the
         // aeroelastic feedback matrices once the sub-stepped result is back.
         self.advance_rigid(rigid_rest);
+        self.lags.advance(model, self.macro_step, condition);
         let (eta_p, eta_dot_p) =
             (std::mem::take(&mut self.predicted.0), std::mem::take(&mut self.predicted.1));
         self.assemble(&eta_p, &eta_dot_p, self.rigid_momentum + predicted_impulse);
@@ -877,6 +890,7 @@ impl MultiRate {
     ) -> Result<(), MultiRateError> {
         force_balance(model, &self.x, u, env, t, &mut self.scratch)?;
         self.applied_force = self.scratch.loads().force;
+        self.lags.drive(self.scratch.aero().three_quarter_alpha());
         // ṡ = Φᵀ M_ref V̇ from M(q_e) V̇ = b, exactly: (I + Φᵀ ΔM Φ) ṡ = Φᵀ b.
         self.modal.gemv_tr(1.0, &self.frame.phi, self.scratch.balance(), 0.0);
         self.inertia.solve(model, &self.scratch, &self.frame, &mut self.modal);
@@ -969,6 +983,59 @@ impl MultiRate {
         self.work.fixed_rows_mut::<6>(0).copy_from(&rigid_momentum);
         self.work.rows_mut(6, n_e).copy_from(eta_dot);
         self.x.rows_mut(layout.velocity(), layout.n_dof()).gemv(1.0, &self.frame.phi, &self.work, 0.0);
+        self.x.rows_mut(layout.lag(), layout.n_lag).copy_from(&self.lags.value);
+    }
+}
+
+/// Unsteady strips' lag states λ = [λ₁; λ₂] on the main thread, advanced over each macro
+/// step exactly for their own decay, λ̇ᵢ = βᵢ (α_¾ − λᵢ) with βᵢ = bᵢ U/b at the step's
+/// airspeed, under α_¾ extrapolated linearly from its last two evaluations (docs/model.md
+/// §17): stable at any βᵢ H, second order in the drive.
+struct LagStates {
+    value: DVector<f64>,
+    /// α_¾ at the last two evaluations of the forcing, newest first (none: quasi-steady).
+    drive: [DVector<f64>; 2],
+    evaluations: usize,
+}
+
+impl LagStates {
+    fn new(value: DVector<f64>) -> Self {
+        let strips = value.len() / 2;
+        LagStates { value, drive: [DVector::zeros(strips), DVector::zeros(strips)], evaluations: 0 }
+    }
+
+    /// Records the α_¾ of an evaluation of the forcing.
+    fn drive(&mut self, alpha: &DVector<f64>) {
+        if self.value.is_empty() {
+            return;
+        }
+        self.drive.swap(0, 1);
+        self.drive[0].copy_from(alpha);
+        self.evaluations += 1;
+    }
+
+    /// λ over one step h at the step's flight condition.
+    fn advance(&mut self, model: &Model, h: f64, condition: AeroelasticCondition) {
+        if self.value.is_empty() || condition.pressure_over_speed <= 0.0 {
+            return;
+        }
+        let speed = condition.dynamic_pressure / condition.pressure_over_speed;
+        let strips = self.drive[0].len();
+        let has_slope = self.evaluations >= 2;
+        for (i, (_, b_i)) in crate::aero::JONES_WAGNER.iter().enumerate() {
+            for k in 0..strips {
+                let chord = model.aero.chord[k];
+                if chord <= 0.0 {
+                    continue;
+                }
+                let beta = b_i * speed / (0.5 * chord);
+                let decay = (-beta * h).exp();
+                let (now, before) = (self.drive[0][k], self.drive[1][k]);
+                let slope = if has_slope { (now - before) / h } else { 0.0 };
+                let lag = &mut self.value[i * strips + k];
+                *lag = decay * *lag + (1.0 - decay) * now + slope * (h - (1.0 - decay) / beta);
+            }
+        }
     }
 }
 

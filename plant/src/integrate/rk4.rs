@@ -16,7 +16,7 @@ pub struct Rk4 {
 impl Rk4 {
     /// Buffers for `model`.
     pub fn new(model: &Model) -> Self {
-        let n = 2 * model.n_dof();
+        let n = crate::dynamics::StateLayout::of(model).len();
         Rk4 {
             k: std::array::from_fn(|_| DVector::zeros(n)),
             stage: DVector::zeros(n),

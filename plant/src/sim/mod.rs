@@ -166,8 +166,9 @@ fn faulty_model(
         field: format!("fault.{}", e.field),
         reason: e.reason,
     })?;
-    Model::build_full_or_reduced(data, ModelOptions::with_n(scenario.model.n), scenario.model.reduced_modes)
-        .map_err(SimError::Model)
+    let options =
+        ModelOptions { strip_theory: scenario.model.strip_theory, ..ModelOptions::with_n(scenario.model.n) };
+    Model::build_full_or_reduced(data, options, scenario.model.reduced_modes).map_err(SimError::Model)
 }
 
 fn scenario_wind(s: &Scenario, trim: &Trim, model: &Model) -> ScenarioWind {

@@ -3,7 +3,8 @@
 //! ```toml
 //! name = "elevator doublet"
 //! duration_s = 20.0
-//! [model]       # data (path relative to this file; the embedded GTM when absent), n, reduced_modes
+//! [model]       # data (path relative to this file; the embedded GTM when absent), n, reduced_modes,
+//!               # strip_theory = "quasi_steady" | "unsteady"
 //! [trim]        # mach, altitude_m
 //! [integrator]  # kind = "multirate" | "rk4" | "dopri5", coupling_rate_hz, elastic_substeps,
 //!               # rk4_step_s, relative_tolerance, absolute_tolerance
@@ -231,11 +232,18 @@ pub struct ModelSection {
     pub n: usize,
     /// Fly the reduced model on this many elastic modes.
     pub reduced_modes: Option<usize>,
+    /// The strip aerodynamics, "quasi_steady" (default) or "unsteady" (docs/model.md §17).
+    pub strip_theory: crate::aero::StripTheory,
 }
 
 impl Default for ModelSection {
     fn default() -> Self {
-        Self { data: None, n: crate::model::DEFAULT_SHAPE_FUNCTIONS, reduced_modes: None }
+        Self {
+            data: None,
+            n: crate::model::DEFAULT_SHAPE_FUNCTIONS,
+            reduced_modes: None,
+            strip_theory: crate::aero::StripTheory::QuasiSteady,
+        }
     }
 }
 
