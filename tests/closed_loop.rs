@@ -218,6 +218,27 @@ fn two_lockstep_runs_give_bit_identical_logs() {
     assert!(spread > 1e-4, "pitch moved only {spread} rad");
 }
 
+/// Unsteady strips (docs/model.md §17) in the plant process: the lag states ride in its state
+/// and the apparent mass in its integrator; the closed loop in lockstep stays bit-identical
+/// run to run, and the flight differs from the quasi-steady one.
+#[test]
+fn the_plant_process_flies_unsteady_strips_in_lockstep_deterministically() {
+    let quasi_steady = doublet_scenario(2.0);
+    let text = quasi_steady.replace("n = 5\n", "n = 5\nstrip_theory = \"unsteady\"\n");
+    let a = fly("unsteady_a", &text, "lockstep");
+    let b = fly("unsteady_b", &text, "lockstep");
+    let qs = fly("unsteady_qs", &quasi_steady, "lockstep");
+    assert_eq!(a.plant["strip_theory"], "unsteady", "{}", a.plant);
+    assert_eq!(qs.plant["strip_theory"], "quasi_steady", "{}", qs.plant);
+    // 2 N = 132 and two lag states on each of the 196 strips.
+    assert_eq!((number(&a.plant, &["states"]), number(&qs.plant, &["states"])), (524.0, 132.0));
+    assert_eq!(number(&a.plant, &["missing_commands"]), 0.0, "{}", a.plant);
+    assert_eq!(number(&a.plant, &["steps"]), 2000.0);
+    assert_eq!(read(&a.dir, "log.csv"), read(&b.dir, "log.csv"), "plant logs differ");
+    assert_eq!(read(&a.dir, "controller.csv"), read(&b.dir, "controller.csv"), "controller logs differ");
+    assert_ne!(read(&a.dir, "log.csv"), read(&qs.dir, "log.csv"), "the strip theory changed nothing");
+}
+
 /// The command payload of an older schema: same size and alignment, another version.
 #[derive(Clone, Copy, Debug, ZeroCopySend)]
 #[type_name("gtm.Command.v0")]

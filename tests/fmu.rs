@@ -4,7 +4,8 @@
 //! elevator doublet driven through FMPy at variable communication steps gives outputs equal
 //! to `gtm sim`'s log of the same scenario within 1e-9 of each output's peak; two instances
 //! side by side do not interfere, fmi2Reset starts a flight afresh, and refused calls return
-//! fmi2Error with a message through the logger.
+//! fmi2Error with a message through the logger. With the `strip_theory` parameter the FMU flies
+//! unsteady strips (docs/model.md §17) as `gtm sim` does.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -13,6 +14,35 @@ use system_tests::{json, number, pack_fmu, run_tool, scenario, scratch_dir, Proc
 
 fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fmu_check.py")
+}
+
+/// `gtm sim`'s 1 kHz log of the reference flight, a 0.5° elevator doublet from 1 s (as
+/// `fmu_check.py` flies it), with `model` as the scenario's `[model]` table.
+fn sim_log(dir: &Path, name: &str, model: &str) -> PathBuf {
+    let text = format!(
+        r#"name = "FMU reference: elevator doublet"
+duration_s = 3.0
+[model]
+{model}[[input]]
+control = "elevator"
+shape = "doublet"
+start_s = 1.0
+duration_s = 1.0
+amplitude = 0.008726646
+[output]
+log_rate_hz = 1000.0
+plots = false
+"#
+    );
+    let reference = scenario(dir, &format!("{name}.toml"), &text);
+    let out = dir.join(name);
+    let sim = Proc::spawn(
+        "gtm",
+        &["sim", "--scenario", reference.to_str().unwrap(), "--out", out.to_str().unwrap()],
+    );
+    let (status, stderr) = sim.finish(Duration::from_secs(120));
+    assert!(status.success(), "gtm sim: {status}: {stderr}");
+    out.join("log.csv")
 }
 
 /// The FMI versions packed.
@@ -43,32 +73,7 @@ fn fmpy_validates_the_fmu_and_runs_it() {
 #[test]
 fn a_doublet_through_fmpy_equals_the_in_process_simulation() {
     let dir = scratch_dir("fmu_doublet");
-    let reference = scenario(
-        &dir,
-        "doublet.toml",
-        r#"name = "FMU reference: elevator doublet"
-duration_s = 3.0
-[model]
-n = 5
-[[input]]
-control = "elevator"
-shape = "doublet"
-start_s = 1.0
-duration_s = 1.0
-amplitude = 0.008726646
-[output]
-log_rate_hz = 1000.0
-plots = false
-"#,
-    );
-    let sim_out = dir.join("sim");
-    let sim = Proc::spawn(
-        "gtm",
-        &["sim", "--scenario", reference.to_str().unwrap(), "--out", sim_out.to_str().unwrap()],
-    );
-    let (status, stderr) = sim.finish(Duration::from_secs(120));
-    assert!(status.success(), "gtm sim: {status}: {stderr}");
-    let log = sim_out.join("log.csv");
+    let log = sim_log(&dir, "doublet", "n = 5\n");
     for version in VERSIONS {
         let fmu = pack_fmu(&dir, version);
         let out = dir.join(format!("doublet{version}.json"));
@@ -108,5 +113,43 @@ plots = false
             assert_eq!(e["refused"], true, "FMI {version}: {call} was not refused: {e}");
             assert_eq!(e["logged"], true, "FMI {version}: {call}: no message through the logger: {e}");
         }
+    }
+}
+
+#[test]
+fn the_fmu_flies_unsteady_strips_as_the_in_process_simulation_does() {
+    let dir = scratch_dir("fmu_unsteady");
+    let log = sim_log(&dir, "unsteady", "n = 3\nstrip_theory = \"unsteady\"\n");
+    for version in VERSIONS {
+        let fmu = pack_fmu(&dir, version);
+        let out = dir.join(format!("unsteady{version}.json"));
+        let check = script();
+        let args = [
+            check.to_str().unwrap(),
+            "strips",
+            fmu.to_str().unwrap(),
+            "3",
+            "unsteady",
+            log.to_str().unwrap(),
+            out.to_str().unwrap(),
+        ];
+        run_tool("fmu_check.py strips", &[&["python3"][..], &args].concat());
+        let r = json(&out);
+        println!(
+            "FMI {version}, unsteady strips: largest difference {} of the output's peak ({}); quasi-steady strips differ by {}",
+            r["against_reference"], r["worst_output"], r["quasi_steady_against_reference"]
+        );
+        assert_eq!(r["strip_theory"], "unsteady");
+        assert_eq!(number(&r, &["compared_outputs"]), 41.0);
+        assert!(number(&r, &["against_reference"]) <= 1e-9, "FMI {version}: {r}");
+        assert!(
+            number(&r, &["quasi_steady_against_reference"]) > 1e-4,
+            "the strip theory had no effect: {r}"
+        );
+        let e = &r["unknown_theory"];
+        assert!(
+            e["refused"] == true && e["logged"] == true,
+            "FMI {version}: an unknown theory was not refused: {e}"
+        );
     }
 }

@@ -4,6 +4,7 @@
   fmu_check.py validate FMU OUT.json
   fmu_check.py doublet FMU REFERENCE_LOG.csv OUT.json
   fmu_check.py record FMU OUT.csv
+  fmu_check.py strips FMU N STRIP_THEORY REFERENCE_LOG.csv OUT.json
 
 FMU is an FMI 2.0 or 3.0 co-simulation FMU (the version is read from its description).
 
@@ -13,6 +14,11 @@ trim, held over each communication step) at variable communication steps, and co
 output at every communication point with the row of the reference log at that time. It also
 runs two instances side by side, resets one and flies it again, and makes the calls the FMU
 must refuse. The figures go to OUT.json.
+
+`strips` flies the same doublet (single instance, variable steps) with the parameters n = N
+and strip_theory = STRIP_THEORY, compares it with the reference log of the same scenario, and
+with a second instance at the default quasi-steady strips (which must differ); it also sets an
+unknown strip theory, which initialization must refuse.
 
 `record` flies one instance through the same doublet at fixed 20 ms communication steps for
 2 s and writes every output at every communication point, each value in Python's shortest
@@ -244,6 +250,35 @@ def doublet_mode(path, reference, out):
         json.dump(result, f, indent=1)
 
 
+def strips_mode(path, n, theory, reference, out):
+    fmu = Fmu(path)
+    log = np.genfromtxt(reference, delimiter=",", names=True)
+    messages = []
+    flights = {}
+    for name in (theory, "quasi_steady"):
+        s = fmu.instance(name, messages)
+        s.set_integer([fmu.vr["n"]], [n])
+        if name == theory:
+            s.setString([fmu.vr["strip_theory"]], [theory])
+        fmu.initialize(s)
+        got = s.getString([fmu.vr["strip_theory"]])[0]
+        flights[name] = (fly(fmu, s), got.decode() if isinstance(got, bytes) else got)
+        s.terminate()
+        s.freeInstance()
+    rows, got = flights[theory]
+    result = {"fmi_version": fmu.md.fmiVersion, "strip_theory": got}
+    result["against_reference"], result["worst_output"], result["compared_outputs"] = compare(fmu, rows, log)
+    result["quasi_steady_against_reference"] = compare(fmu, flights["quasi_steady"][0], log)[0]
+    bad = fmu.instance("bad", messages)
+    bad.setString([fmu.vr["strip_theory"]], ["theodorsen"])
+    bad.setup()
+    bad.enter()
+    result["unknown_theory"] = expect_error(bad.exitInitializationMode, messages, "strip_theory")
+    bad.freeInstance()
+    with open(out, "w") as f:
+        json.dump(result, f, indent=1)
+
+
 def record_mode(path, out):
     fmu = Fmu(path)
     slave = fmu.instance("record", [])
@@ -271,6 +306,8 @@ def main():
                        "theta_start": float(r["theta_rad"][0]), "theta_end": float(r["theta_rad"][-1])}, f)
     elif mode == "doublet":
         doublet_mode(sys.argv[2], sys.argv[3], sys.argv[4])
+    elif mode == "strips":
+        strips_mode(sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5], sys.argv[6])
     elif mode == "record":
         record_mode(sys.argv[2], sys.argv[3])
     else:

@@ -39,6 +39,10 @@ pub enum StripTheory {
     /// three-quarter-chord downwash, plus the apparent-mass lift and moment: two aerodynamic
     /// states per strip.
     Unsteady,
+    /// The same unsteady strips with a four-state fit of Theodorsen's function
+    /// ([`THEODORSEN_FOUR_STATE`]) in place of Jones' two states: four aerodynamic states per
+    /// strip, within 0.16 % of the exact C(k) for k ≤ 2.
+    UnsteadyFourState,
 }
 
 impl StripTheory {
@@ -47,18 +51,40 @@ impl StripTheory {
         match self {
             Self::QuasiSteady => "quasi_steady",
             Self::Unsteady => "unsteady",
+            Self::UnsteadyFourState => "unsteady_four_state",
         }
     }
 
     /// Parses [`StripTheory::name`].
     pub fn parse(name: &str) -> Option<Self> {
-        [Self::QuasiSteady, Self::Unsteady].into_iter().find(|t| t.name() == name)
+        [Self::QuasiSteady, Self::Unsteady, Self::UnsteadyFourState].into_iter().find(|t| t.name() == name)
+    }
+
+    /// The indicial lift's approximation φ(s) = 1 − Σ Aᵢ e^(−bᵢ s) as its pairs (Aᵢ, bᵢ), one
+    /// lag state per pair and strip (docs/model.md §17); none for quasi-steady strips.
+    pub fn wagner(&self) -> &'static [(f64, f64)] {
+        match self {
+            Self::QuasiSteady => &[],
+            Self::Unsteady => &JONES_WAGNER,
+            Self::UnsteadyFourState => &THEODORSEN_FOUR_STATE,
+        }
+    }
+
+    /// Whether the strips carry lag states and the apparent mass.
+    pub fn is_unsteady(&self) -> bool {
+        !self.wagner().is_empty()
     }
 }
 
 /// Jones' approximation of Wagner's function, φ(s) = 1 − Σ Aᵢ e^(−bᵢ s) in the reduced time
 /// s = U t / b: the pairs (Aᵢ, bᵢ) (docs/model.md §17).
 pub const JONES_WAGNER: [(f64, f64); 2] = [(0.165, 0.0455), (0.335, 0.3)];
+
+/// A four-state approximation of the same indicial function, fitted to Theodorsen's C(k) =
+/// 1 − Σ Aᵢ ik/(ik + bᵢ) with Σ Aᵢ = ½ (so that C(0) = 1 and C(∞) = ½) by minimizing the
+/// largest relative error over 0.005 ≤ k ≤ 2: 0.16 % against Jones' 2.3 % (docs/model.md §17).
+pub const THEODORSEN_FOUR_STATE: [(f64, f64); 4] =
+    [(0.0214, 0.00711), (0.1249, 0.0562), (0.2657, 0.2072), (0.0880, 0.6868)];
 
 /// The strips of all lifting beams, with everything that does not change in flight.
 #[derive(Clone, Debug)]
@@ -301,7 +327,7 @@ impl StripSet {
             set.coefficients.push(coefficients);
         }
         set.groups = StripGroup::all(&set.beam, &set.p_rows, &set.normal_rows, &set.twist_rows);
-        if theory == StripTheory::Unsteady {
+        if theory.is_unsteady() {
             set.added_mass_per_density = set.added_mass();
         }
         set
@@ -338,12 +364,10 @@ impl StripSet {
         plunge.transpose() * &plunge + pitch.transpose() * &pitch
     }
 
-    /// Number of aerodynamic lag states: two per strip with unsteady strips, none otherwise.
+    /// Number of aerodynamic lag states: one per strip and pair of [`StripTheory::wagner`] (none
+    /// with quasi-steady strips), the pair's states of all strips together.
     pub fn lag_states(&self) -> usize {
-        match self.theory {
-            StripTheory::QuasiSteady => 0,
-            StripTheory::Unsteady => 2 * self.len(),
-        }
+        self.theory.wagner().len() * self.len()
     }
 
     /// The same strips in the basis q_e = D ζ.
@@ -402,7 +426,7 @@ pub struct AeroScratch {
     chord_force: DVector<f64>,
     /// Unsteady strips: the twist rate, the pitching moment about the axis s that the
     /// apparent-mass terms add (N m), the three-quarter-chord angle of attack and the lag
-    /// states' rates [λ̇₁; λ̇₂].
+    /// states' rates [λ̇₁; …; λ̇_P].
     twist_rate: DVector<f64>,
     pitch_moment: DVector<f64>,
     three_quarter_alpha: DVector<f64>,
@@ -440,7 +464,7 @@ impl AeroScratch {
         self.lag_rate.fill(0.0);
     }
 
-    /// The lag states' rates [λ̇₁; λ̇₂] of the last evaluation (unsteady strips).
+    /// The lag states' rates [λ̇₁; …; λ̇_P] of the last evaluation (unsteady strips).
     pub fn lag_rate(&self) -> &DVector<f64> {
         &self.lag_rate
     }
@@ -497,7 +521,7 @@ pub struct StripMotion<'a> {
     pub v: &'a Vector3<f64>,
     /// Angular velocity ω, body axes.
     pub omega: &'a Vector3<f64>,
-    /// The lag states [λ₁; λ₂] of unsteady strips (empty for quasi-steady ones).
+    /// The lag states [λ₁; …; λ_P] of unsteady strips (empty for quasi-steady ones).
     pub lag: &'a [f64],
 }
 
@@ -531,7 +555,7 @@ pub fn add_strip_loads(
     scratch: &mut AeroScratch,
     out: &mut GeneralizedForce,
 ) {
-    let unsteady = strips.theory == StripTheory::Unsteady;
+    let unsteady = strips.theory.is_unsteady();
     if unsteady {
         scratch.lag_rate.fill(0.0);
     }
@@ -609,14 +633,16 @@ fn unsteady_strip(
     let pitch_rate = motion.omega.dot(&strips.pitch_axis[k]) + scratch.twist_rate[k];
     let alpha_34 = alpha + b * pitch_rate / u;
     scratch.three_quarter_alpha[k] = alpha_34;
-    let [(a1, b1), (a2, b2)] = JONES_WAGNER;
-    let (lag1, lag2) = (motion.lag[k], motion.lag[count + k]);
-    scratch.lag_rate[k] = b1 * u / b * (alpha_34 - lag1);
-    scratch.lag_rate[count + k] = b2 * u / b * (alpha_34 - lag2);
+    let mut alpha_eff = alpha_34;
+    for (i, &(a_i, b_i)) in strips.theory.wagner().iter().enumerate() {
+        let lag = motion.lag[i * count + k];
+        scratch.lag_rate[i * count + k] = b_i * u / b * (alpha_34 - lag);
+        alpha_eff -= a_i * (alpha_34 - lag);
+    }
     let apparent_mass = flow.density_kg_m3 * PI * b * b * strips.area[k] / chord;
     let normal_force = -apparent_mass * u * scratch.twist_rate[k];
     scratch.pitch_moment[k] = 0.5 * b * normal_force - apparent_mass * u * 0.5 * b * pitch_rate;
-    ((1.0 - a1 - a2) * alpha_34 + a1 * lag1 + a2 * lag2, normal_force)
+    (alpha_eff, normal_force)
 }
 
 /// P_a q_e of every strip (and, with q̇_e, the normal rate and the twist; with `twist_rate`

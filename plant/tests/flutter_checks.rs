@@ -7,7 +7,7 @@ use plant::{sample, Model, ModelOptions, Support};
 
 #[path = "support/flutter.rs"]
 mod flutter_support;
-use flutter_support::{report, simulated_growth_rate};
+use flutter_support::{check_growth_across_flutter, report};
 
 fn clamped(data: plant::data::AircraftData, n: usize) -> Model {
     Model::build(data, ModelOptions { support: Support::Clamped, ..ModelOptions::with_n(n) }).unwrap()
@@ -75,25 +75,7 @@ fn the_hale_wing_flutters_below_its_divergence_speed() {
 #[test]
 fn the_simulated_goland_wing_grows_above_its_flutter_speed_at_the_eigenvalues_rate() {
     let model = clamped(sample::goland(), 6);
-    let sweep = flutter_sweep(&model, &FlutterRequest::every(1.225, 5.0, 120.0, 5.0)).unwrap();
-    let flutter = sweep.flutter().expect("flutter");
-    let (below, above) = (0.95 * flutter.speed_m_s, 1.05 * flutter.speed_m_s);
-    let at = flutter_sweep(
-        &model,
-        &FlutterRequest { density_kg_m3: 1.225, speeds_m_s: vec![below, above], trim_altitude_m: None },
-    )
-    .unwrap();
-    let rate = |k: usize| at.branches[flutter.branch].roots[k].re;
-    let grown = simulated_growth_rate(&model, 1.225, above, 6.0);
-    let decayed = simulated_growth_rate(&model, 1.225, below, 6.0);
-    println!(
-        "Goland wing 5 % above its flutter speed ({above:.2} m/s): simulated growth {grown:.4} 1/s, eigenvalue {:.4} 1/s; \
-         5 % below: {decayed:.4} 1/s (eigenvalue {:.4})",
-        rate(1),
-        rate(0)
-    );
-    assert!((grown / rate(1) - 1.0).abs() < 0.05, "grows at {grown} against {}", rate(1));
-    assert!(decayed < 0.0 && rate(0) < 0.0, "below: {decayed}");
+    check_growth_across_flutter("Goland wing", &model, &FlutterRequest::every(1.225, 5.0, 120.0, 5.0), 6.0);
 }
 
 #[test]

@@ -245,6 +245,10 @@ pub struct PlantSummary {
     pub overhead_ratio: f64,
     /// Round trips measured.
     pub latency_samples: u64,
+    /// The strip aerodynamics flown (`quasi_steady`, `unsteady`, `unsteady_four_state`).
+    pub strip_theory: String,
+    /// Length of the state vector, lag states included.
+    pub states: u64,
     /// ω·h of the stiffest mode.
     pub omega_h: OmegaH,
     /// The schedule in force.

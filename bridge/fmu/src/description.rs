@@ -9,7 +9,8 @@
 //! - Parameters (fixed, set before initialization ends): `trim_mach`, `trim_altitude_m` (the
 //!   trim point), `n` (shape functions per displacement), `reduced_modes` (0: the full model),
 //!   `coupling_rate_hz` and `elastic_substeps` (the multi-rate integrator), `data_file` (a
-//!   data set; empty: the notional GTM in the FMU's resources).
+//!   data set; empty: the notional GTM in the FMU's resources), `strip_theory` (the strip
+//!   aerodynamics, docs/model.md §17: `quasi_steady`, `unsteady` or `unsteady_four_state`).
 //! - Calculated parameters: the trim controls, pitch attitude and airspeed.
 //! - Inputs: the four controls as increments on their trim values, held over each
 //!   communication step (zero: the trim).
@@ -119,6 +120,8 @@ pub mod vr {
     pub const ELASTIC_SUBSTEPS: u32 = 5;
     /// `data_file` (String).
     pub const DATA_FILE: u32 = 6;
+    /// `strip_theory` (String).
+    pub const STRIP_THEORY: u32 = 7;
     /// The trim values (Real, calculated parameters), from here: thrust, aileron, elevator,
     /// rudder, pitch attitude, airspeed.
     pub const TRIM: u32 = 10;
@@ -218,6 +221,14 @@ pub fn variables() -> Vec<Variable> {
             Start::String(""),
             "",
             "Aircraft data set (JSON); empty: the notional GTM in the FMU's resources",
+        ),
+        var(
+            "strip_theory",
+            vr::STRIP_THEORY,
+            Parameter,
+            Start::String("quasi_steady"),
+            "",
+            "Strip aerodynamics: quasi_steady (the paper's), unsteady (Jones' two lag states per strip and the apparent mass) or unsteady_four_state (four lag states per strip fitted to Theodorsen's function)",
         ),
     ];
     let trims = [

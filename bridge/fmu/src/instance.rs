@@ -13,6 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::description::{self as fmi, vr};
+use plant::aero::StripTheory;
 use plant::dynamics::Controls;
 use plant::integrate::Handoff;
 use plant::sim::{self, scenario::Scenario, Flight, Integration, Prepared};
@@ -78,6 +79,7 @@ struct Parameters {
     reduced_modes: i32,
     elastic_substeps: i32,
     data_file: String,
+    strip_theory: String,
 }
 
 impl Default for Parameters {
@@ -90,6 +92,7 @@ impl Default for Parameters {
             reduced_modes: 0,
             elastic_substeps: plant::integrate::DEFAULT_ELASTIC_SUBSTEPS as i32,
             data_file: String::new(),
+            strip_theory: StripTheory::default().name().to_string(),
         }
     }
 }
@@ -248,6 +251,12 @@ impl Instance {
                 p.n, p.reduced_modes, p.elastic_substeps
             )));
         }
+        let strip_theory = StripTheory::parse(&p.strip_theory).ok_or_else(|| {
+            error(format!(
+                "strip_theory = {:?}: not one of quasi_steady, unsteady, unsteady_four_state",
+                p.strip_theory
+            ))
+        })?;
         let data = self.data_path()?;
         let reduced = if p.reduced_modes > 0 {
             format!("reduced_modes = {}\n", p.reduced_modes)
@@ -255,8 +264,9 @@ impl Instance {
             String::new()
         };
         let text = format!(
-            "name = \"FMU\"\nduration_s = 1.0\n[model]\nn = {}\n{reduced}data = {:?}\n[trim]\nmach = {:?}\naltitude_m = {:?}\n[integrator]\ncoupling_rate_hz = {:?}\nelastic_substeps = {}\n",
+            "name = \"FMU\"\nduration_s = 1.0\n[model]\nn = {}\n{reduced}strip_theory = \"{}\"\ndata = {:?}\n[trim]\nmach = {:?}\naltitude_m = {:?}\n[integrator]\ncoupling_rate_hz = {:?}\nelastic_substeps = {}\n",
             p.n,
+            strip_theory.name(),
             data.display().to_string(),
             p.mach,
             p.altitude_m,
@@ -395,10 +405,11 @@ impl Instance {
     pub fn set_string(&mut self, value_reference: u32, value: &str) -> Result<(), FmuError> {
         self.guarded(|s| {
             s.settable("SetString", value_reference, true)?;
-            if value_reference != vr::DATA_FILE {
-                return Err(error(format!("SetString {value_reference}: no such String variable")));
-            }
-            s.parameters.data_file = value.to_string();
+            *match value_reference {
+                vr::DATA_FILE => &mut s.parameters.data_file,
+                vr::STRIP_THEORY => &mut s.parameters.strip_theory,
+                _ => return Err(error(format!("SetString {value_reference}: no such String variable"))),
+            } = value.to_string();
             Ok(())
         })
     }
@@ -454,10 +465,10 @@ impl Instance {
 
     /// fmi2GetString of one variable.
     pub fn get_string(&self, value_reference: u32) -> Result<&str, FmuError> {
-        if value_reference == vr::DATA_FILE {
-            Ok(&self.parameters.data_file)
-        } else {
-            Err(error(format!("GetString {value_reference}: no such String variable")))
+        match value_reference {
+            vr::DATA_FILE => Ok(&self.parameters.data_file),
+            vr::STRIP_THEORY => Ok(&self.parameters.strip_theory),
+            _ => Err(error(format!("GetString {value_reference}: no such String variable"))),
         }
     }
 }

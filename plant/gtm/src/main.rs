@@ -276,8 +276,12 @@ enum WingName {
 /// `gtm flutter --strips`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum StripsName {
+    /// The paper's quasi-steady strips.
     QuasiSteady,
+    /// Jones' two lag states per strip and the apparent mass.
     Unsteady,
+    /// Four lag states per strip fitted to Theodorsen's function, and the apparent mass.
+    UnsteadyFourState,
 }
 
 /// `FROM:TO:STEP` as three numbers.
@@ -326,6 +330,7 @@ fn main() -> ExitCode {
                 strip_theory: match strips {
                     StripsName::QuasiSteady => StripTheory::QuasiSteady,
                     StripsName::Unsteady => StripTheory::Unsteady,
+                    StripsName::UnsteadyFourState => StripTheory::UnsteadyFourState,
                 },
                 json: format == Format::Json,
                 plot,

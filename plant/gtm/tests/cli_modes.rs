@@ -116,3 +116,43 @@ fn flutter_reports_the_crossing_the_divergence_and_draws_the_diagrams() {
         String::from_utf8_lossy(&bad.stderr)
     );
 }
+
+/// `gtm flutter`'s other sweeps as a user runs them: each strip theory gives its own flutter
+/// point, a sweep over dynamic pressure finds the speed sweep's crossing, the free GTM is swept
+/// about its trim, and a density for the trimmed GTM is refused naming the flag.
+#[test]
+fn flutter_sweeps_each_strip_theory_dynamic_pressure_and_the_trimmed_gtm() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = gtm(&[&["flutter", "--format", "json"][..], args].concat());
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).expect("one JSON object")
+    };
+    // Goland at n = 3: Jones' states, the four-state fit (docs/model.md §17).
+    for (strips, speed, frequency) in
+        [("unsteady", 137.435, 69.364), ("unsteady-four-state", 137.090, 70.059)]
+    {
+        let v = json(&["--strips", strips, "--n", "3", "--speeds", "100:160:10"]);
+        assert_eq!(v["aerodynamics"], strips.replace('-', "_"));
+        let f = &v["flutter"];
+        let (s, w) = (f["speed_m_s"].as_f64().unwrap(), f["frequency_rad_s"].as_f64().unwrap());
+        assert!((s - speed).abs() < 0.01 && (w - frequency).abs() < 0.01, "{strips}: {f}");
+    }
+    // q = ρV²/2 from 2 to 8 kPa brackets the quasi-steady crossing at 90.89 m/s (5.06 kPa).
+    let by_pressure = json(&["--pressures", "2000:8000:500"]);
+    let by_speed = json(&["--speeds", "60:120:5"]);
+    let speed = |v: &serde_json::Value| v["flutter"]["speed_m_s"].as_f64().expect("a crossing");
+    assert!((speed(&by_pressure) / speed(&by_speed) - 1.0).abs() < 1e-5, "{by_pressure}");
+    let gtm_sweep = json(&["--wing", "gtm", "--n", "2", "--speeds", "150:290:70"]);
+    assert!(gtm_sweep["support"].as_str().unwrap().contains("trimmed in level flight at 9144 m"));
+    assert!(gtm_sweep["flutter"].is_null() && gtm_sweep["unstable_at_lowest_speed"] == serde_json::json!([]));
+    assert!(
+        gtm_sweep["divergence_speed_m_s"].as_f64().is_some_and(|d| d > 290.0),
+        "{}",
+        gtm_sweep["divergence_speed_m_s"]
+    );
+    let refused = gtm(&["flutter", "--wing", "gtm", "--density", "1"]);
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--density"));
+    assert_eq!(gtm(&["flutter", "--speeds", "1:2:1", "--pressures", "1:2:1"]).status.code(), Some(2));
+    assert_eq!(gtm(&["flutter", "--strips", "theodorsen"]).status.code(), Some(2));
+}

@@ -99,6 +99,10 @@ pub struct PlantReport {
     /// The state stopped being finite at this time, s: the flight diverged (the log and the
     /// counters cover it up to there).
     pub diverged_at_s: Option<f64>,
+    /// The strip aerodynamics flown (`StripTheory::name`).
+    pub strip_theory: &'static str,
+    /// The length of the state vector, lag states included.
+    pub states: usize,
     /// ω·h of the stiffest mode at the macro and elastic step.
     pub omega_h: (f64, f64),
     /// Elastic sub-steps in use.
@@ -403,6 +407,8 @@ impl Plant<'_> {
             interrupted,
             ended_in_failsafe: self.failsafe,
             diverged_at_s,
+            strip_theory: flight.prepared().model.aero.theory.name(),
+            states: StateLayout::of(&flight.prepared().model).len(),
             omega_h: flight.omega_h(),
             elastic_substeps: flight.inner_steps(),
             propagator_refreshes: production.map_or(0, MultiRate::propagator_refreshes),
@@ -782,6 +788,8 @@ pub fn summary(r: &PlantReport, mode: Mode) -> PlantSummary {
         publishing_us: us(&s.publishing),
         overhead_ratio: s.overhead_ratio(),
         latency_samples: s.round_trip.len(),
+        strip_theory: r.strip_theory.to_string(),
+        states: r.states as u64,
         omega_h: OmegaH { macro_step: r.omega_h.0, elastic: r.omega_h.1 },
         schedule: Schedule {
             period_s: r.schedule[0],

@@ -11,7 +11,8 @@
 //! integrated in velocity form M V̇ = ṗ − Ṁ V, with Ṙ = C(Θ)ᵀ v, Θ̇ = E(Θ)⁻¹ ω, q̇_e = V_e.
 //!
 //! With unsteady strips (docs/model.md §17) the state ends with the aerodynamic lag states
-//! λ = [λ₁; λ₂] (two per strip), λ̇ from the strips, and the apparent mass ρ M_a joins M.
+//! λ = [λ₁; …; λ_P] (P per strip: two with Jones' approximation, four with the fitted one), λ̇
+//! from the strips, and the apparent mass ρ M_a joins M.
 
 mod loads;
 mod outputs;
@@ -36,14 +37,16 @@ use crate::structure::mass::MassTerms;
 pub struct StateLayout {
     /// Number of elastic coordinates N_e.
     pub n_e: usize,
-    /// Number of aerodynamic lag states N_λ (two per strip with unsteady strips, else 0).
+    /// Number of aerodynamic lag states N_λ = P × strips (0 with quasi-steady strips).
     pub n_lag: usize,
+    /// Lag states per strip P, one per pair of the strip theory's indicial approximation.
+    pub lag_poles: usize,
 }
 
 impl StateLayout {
     /// Layout of `model`'s state.
     pub fn of(model: &Model) -> Self {
-        Self { n_e: model.n_e(), n_lag: model.aero.lag_states() }
+        Self { n_e: model.n_e(), n_lag: model.aero.lag_states(), lag_poles: model.aero.theory.wagner().len() }
     }
 
     /// N = 6 + N_e generalized velocities.
@@ -88,8 +91,13 @@ impl StateLayout {
         self.n_dof() + 6
     }
 
-    /// Offset of the lag states λ = [λ₁; λ₂] (N_λ): strip k's λ₁ at `lag() + k`, its λ₂ at
-    /// `lag() + N_λ/2 + k`.
+    /// Number of strips with lag states (N_λ/P).
+    pub fn lag_strips(&self) -> usize {
+        self.n_lag.checked_div(self.lag_poles).unwrap_or(0)
+    }
+
+    /// Offset of the lag states λ = [λ₁; …; λ_P] (N_λ): strip k's λᵢ at
+    /// `lag() + (i − 1) N_λ/P + k`.
     pub fn lag(&self) -> usize {
         2 * self.n_dof()
     }
@@ -103,8 +111,8 @@ impl StateLayout {
             ["u_m_s", "v_m_s", "w_m_s", "p_rad_s", "q_rad_s", "r_rad_s"].iter().map(|s| s.to_string()),
         );
         names.extend((0..self.n_e).map(|k| format!("qe{k}_dot")));
-        let strips = self.n_lag / 2;
-        for i in 1..=2 {
+        let strips = self.lag_strips();
+        for i in 1..=self.lag_poles {
             names.extend((0..strips).map(|k| format!("lag{i}_strip{k}_rad")));
         }
         names
@@ -389,7 +397,7 @@ fn applied_loads(
     };
     scratch.density = env.atmosphere.density(-s.position.z);
     let flow = Flow { density_kg_m3: scratch.density, wind_body, airspeed_m_s: airspeed };
-    let lag = &x.as_slice()[2 * model.n_dof()..];
+    let lag = &x.as_slice()[StateLayout::of(model).lag()..];
     let motion = StripMotion { q: &scratch.q, q_dot: &scratch.q_dot, v: &s.v, omega: &s.omega, lag };
     add_strip_loads(&model.aero, &motion, &flow, &u.surfaces(), &mut scratch.aero, loads);
 }
@@ -436,7 +444,7 @@ pub fn force_balance(
     Ok(())
 }
 
-/// Sets the lag states of `x` to their steady values at its motion, λ₁ = λ₂ = α_¾ of each strip
+/// Sets the lag states of `x` to their steady values at its motion, every λᵢ = α_¾ of its strip
 /// (docs/model.md §17): the aerodynamic states of a trim, or of a state held steady. Nothing to
 /// do for quasi-steady strips.
 pub fn settle_lag_states(
@@ -451,9 +459,9 @@ pub fn settle_lag_states(
         return Ok(());
     }
     force_balance(model, x, u, env, 0.0, scratch)?;
-    let strips = layout.n_lag / 2;
+    let strips = layout.lag_strips();
     let alpha = scratch.aero.three_quarter_alpha();
-    for i in 0..2 {
+    for i in 0..layout.lag_poles {
         x.rows_mut(layout.lag() + i * strips, strips).copy_from(alpha);
     }
     Ok(())

@@ -649,7 +649,7 @@ impl MultiRate {
             macro_propagator,
             previous_elastic_forcing: None,
             predicted: (DVector::zeros(n_e), DVector::zeros(n_e)),
-            lags: LagStates::new(x0.rows(layout.lag(), layout.n_lag).into_owned()),
+            lags: LagStates::new(x0.rows(layout.lag(), layout.n_lag).into_owned(), layout.lag_strips()),
             forcing_ready: false,
             previous_controls: None,
             control_change: DVector::zeros(n),
@@ -987,7 +987,7 @@ impl MultiRate {
     }
 }
 
-/// Unsteady strips' lag states λ = [λ₁; λ₂] on the main thread, advanced over each macro
+/// Unsteady strips' lag states λ = [λ₁; …; λ_P] on the main thread, advanced over each macro
 /// step exactly for their own decay, λ̇ᵢ = βᵢ (α_¾ − λᵢ) with βᵢ = bᵢ U/b at the step's
 /// airspeed, under α_¾ extrapolated linearly from its last two evaluations (docs/model.md
 /// §17): stable at any βᵢ H, second order in the drive.
@@ -999,8 +999,7 @@ struct LagStates {
 }
 
 impl LagStates {
-    fn new(value: DVector<f64>) -> Self {
-        let strips = value.len() / 2;
+    fn new(value: DVector<f64>, strips: usize) -> Self {
         LagStates { value, drive: [DVector::zeros(strips), DVector::zeros(strips)], evaluations: 0 }
     }
 
@@ -1022,7 +1021,7 @@ impl LagStates {
         let speed = condition.dynamic_pressure / condition.pressure_over_speed;
         let strips = self.drive[0].len();
         let has_slope = self.evaluations >= 2;
-        for (i, (_, b_i)) in crate::aero::JONES_WAGNER.iter().enumerate() {
+        for (i, (_, b_i)) in model.aero.theory.wagner().iter().enumerate() {
             for k in 0..strips {
                 let chord = model.aero.chord[k];
                 if chord <= 0.0 {

@@ -1,8 +1,9 @@
-//! What the flutter checks share: the sweep's report and the simulated growth rate.
+//! What the flutter checks share: the sweep's report, the simulated growth rate and the
+//! time domain checked against the eigenvalues across the flutter speed.
 
 use nalgebra::DVector;
 use plant::dynamics::{Atmosphere, Controls, Environment, StateLayout};
-use plant::flutter::FlutterAnalysis;
+use plant::flutter::{flutter_sweep, FlutterAnalysis, FlutterRequest};
 use plant::integrate::Rk4;
 use plant::Model;
 
@@ -49,4 +50,27 @@ pub fn simulated_growth_rate(model: &Model, density: f64, v: f64, seconds: f64) 
     }
     let (early, late) = (peaks.len() / 2, peaks.len() - 1);
     (peaks[late] / peaks[early]).ln() / ((late - early) as f64 * window)
+}
+
+/// Flies the clamped `model` 5 % above and 5 % below the flutter speed that `sweep` finds and
+/// checks the time domain against the eigenvalues: above, the response grows at the unstable
+/// root's rate within 5 %; below, it decays. Prints both.
+pub fn check_growth_across_flutter(name: &str, model: &Model, sweep: &FlutterRequest, seconds: f64) {
+    let density = sweep.density_kg_m3;
+    let flutter = flutter_sweep(model, sweep).unwrap().flutter().expect("flutter");
+    let (below, above) = (0.95 * flutter.speed_m_s, 1.05 * flutter.speed_m_s);
+    let request =
+        FlutterRequest { density_kg_m3: density, speeds_m_s: vec![below, above], trim_altitude_m: None };
+    let at = flutter_sweep(model, &request).unwrap();
+    let rate = |k: usize| at.branches[flutter.branch].roots[k].re;
+    let grown = simulated_growth_rate(model, density, above, seconds);
+    let decayed = simulated_growth_rate(model, density, below, seconds);
+    println!(
+        "{name} 5 % above its flutter speed ({above:.2} m/s): simulated growth {grown:.4} 1/s, \
+         eigenvalue {:.4} 1/s; 5 % below: {decayed:.4} 1/s (eigenvalue {:.4})",
+        rate(1),
+        rate(0)
+    );
+    assert!((grown / rate(1) - 1.0).abs() < 0.05, "grows at {grown} against {}", rate(1));
+    assert!(decayed < 0.0 && rate(0) < 0.0, "below: {decayed}");
 }
