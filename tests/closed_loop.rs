@@ -5,29 +5,9 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use system_tests::{bare_loop, exclusive, json, number, prefix, scenario, scratch_dir, Proc};
-
-/// A scenario of `duration` s at 1 kHz with a 0.5° elevator doublet injected at the surface
-/// (so the loop has something to reject).
-fn doublet_scenario(duration: f64) -> String {
-    format!(
-        r#"name = "closed-loop test"
-duration_s = {duration}
-[model]
-n = 5
-[output]
-log_rate_hz = 100.0
-[plant]
-lockstep_timeout_s = 30.0
-[[input]]
-control = "elevator"
-shape = "doublet"
-start_s = 0.5
-duration_s = 1.0
-amplitude = 0.008726646
-"#
-    )
-}
+use system_tests::{
+    bare_loop, doublet_scenario, exclusive, json, number, prefix, scenario, scratch_dir, Proc,
+};
 
 struct Flight {
     dir: PathBuf,

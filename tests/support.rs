@@ -47,6 +47,28 @@ pub fn scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
     path
 }
 
+/// A scenario of `duration` s at 1 kHz with a 0.5° elevator doublet injected at the surface
+/// (so the loop has something to reject).
+pub fn doublet_scenario(duration: f64) -> String {
+    format!(
+        r#"name = "closed-loop test"
+duration_s = {duration}
+[model]
+n = 5
+[output]
+log_rate_hz = 100.0
+[plant]
+lockstep_timeout_s = 30.0
+[[input]]
+control = "elevator"
+shape = "doublet"
+start_s = 0.5
+duration_s = 1.0
+amplitude = 0.008726646
+"#
+    )
+}
+
 /// A child process, killed and reaped when dropped.
 pub struct Proc {
     /// Name for messages.

@@ -159,6 +159,19 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(name).map_err(|e| ipc_error(format!("service name '{name}'"), e))
 }
 
+/// The error of a payload type that does not match the running service's: what a process
+/// gets at connect, and what the Zenoh gateway reports of a peer built from another schema.
+pub fn incompatible_schema(name: &str, payload: &str) -> IpcError {
+    IpcError {
+        what: format!("service '{name}'"),
+        reason: format!(
+            "incompatible schema: the running service carries a different payload type than \
+             this process's {payload} (processes built from different schema versions cannot \
+             talk; rebuild them from one checkout)"
+        ),
+    }
+}
+
 /// Maps an open failure to an error that says what a mismatch means.
 fn open_error<T: ZeroCopySend>(name: &str, e: PublishSubscribeOpenOrCreateError) -> IpcError {
     // SAFETY: `type_name` only returns the static name the derive wrote.
@@ -166,14 +179,7 @@ fn open_error<T: ZeroCopySend>(name: &str, e: PublishSubscribeOpenOrCreateError)
     match e {
         PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
             PublishSubscribeOpenError::IncompatibleTypes,
-        ) => IpcError {
-            what: format!("service '{name}'"),
-            reason: format!(
-                "incompatible schema: the running service carries a different payload type than \
-                 this process's {payload} (processes built from different schema versions cannot \
-                 talk; rebuild them from one checkout)"
-            ),
-        },
+        ) => incompatible_schema(name, payload),
         other => ipc_error(format!("service '{name}' ({payload})"), other),
     }
 }
@@ -267,6 +273,12 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
         Ok(reached)
     }
 
+    /// The publisher's id, by which a receiver in the same domain recognizes its samples
+    /// ([`Receiver::try_receive_from`]).
+    pub fn id(&self) -> iceoryx2::identifiers::UniquePublisherId {
+        self.publisher.id()
+    }
+
     /// Wakes the listeners again without sending (for subscribers that connected late and got
     /// the last sample from the history).
     pub fn notify(&self) -> Result<(), IpcError> {
@@ -301,6 +313,24 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
             Ok(None) => Ok(None),
             Err(e) => Err(ipc_error(format!("{} receive", self.what), e)),
         }
+    }
+
+    /// The next queued sample with the id of the publisher that sent it.
+    pub fn try_receive_from(
+        &self,
+    ) -> Result<Option<(T, iceoryx2::identifiers::UniquePublisherId)>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some((*sample.payload(), sample.header().publisher_id()))),
+            Ok(None) => Ok(None),
+            Err(e) => Err(ipc_error(format!("{} receive", self.what), e)),
+        }
+    }
+
+    /// The paired event's descriptor, for a caller that waits on it beside descriptors of its
+    /// own (then [`Self::acknowledge`] before draining); `None` without a listener.
+    pub fn wake_descriptor(&self) -> Option<i32> {
+        // SAFETY: the descriptor stays owned by the listener; the caller only polls it.
+        self.listener.as_ref().map(|l| unsafe { l.file_descriptor().native_handle() })
     }
 
     /// Consumes the pending notifications. Call it before draining the samples with

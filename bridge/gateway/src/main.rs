@@ -1,0 +1,5 @@
+//! `gtm-gateway`: see the library's documentation.
+
+fn main() -> std::process::ExitCode {
+    gtm_gateway::main()
+}
