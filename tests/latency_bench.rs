@@ -11,7 +11,11 @@
 //!    ([`schemas::timing::Placement`]).
 //! 2. **iceoryx2, events only**: both sides sleep (the sender to each deadline) and block on
 //!    the paired event listener ([`schemas::services::Receiver::wait`]); nobody polls.
-//! 3. **UDP loopback** (`127.0.0.1`, blocking `recv`, the sender sleeping to each deadline):
+//! 3. **iceoryx2 through a pair of Zenoh gateways** (docs/runtime.md §12): the sender in one
+//!    iceoryx2 domain, the echo in another, `gtm-gateway --side plant` and `--side remote`
+//!    between them as Zenoh peers over TCP on 127.0.0.1; both sides wait on events only, as in
+//!    2. The gateways' CPU is printed below the table, as a share of a core each.
+//! 4. **UDP loopback** (`127.0.0.1`, blocking `recv`, the sender sleeping to each deadline):
 //!    the raw bytes of the same `#[repr(C)]` structs, as the baseline.
 //!
 //! One way goes a [`PlantState`] (2784 B), the way back a [`Command`] (80 B), exactly what the
@@ -90,16 +94,19 @@ type BenchResult<T> = Result<T, String>;
 enum Transport {
     IceDeadline,
     IceEvent,
+    IceGateway,
     Udp,
 }
 
 impl Transport {
-    const ALL: [Transport; 3] = [Transport::IceDeadline, Transport::IceEvent, Transport::Udp];
+    const ALL: [Transport; 4] =
+        [Transport::IceDeadline, Transport::IceEvent, Transport::IceGateway, Transport::Udp];
 
     fn name(self) -> &'static str {
         match self {
             Transport::IceDeadline => "iceoryx2 deadline-aware",
             Transport::IceEvent => "iceoryx2 events only",
+            Transport::IceGateway => "iceoryx2 via 2 gateways",
             Transport::Udp => "UDP loopback",
         }
     }
@@ -108,6 +115,7 @@ impl Transport {
         match self {
             Transport::IceDeadline => "ice-deadline",
             Transport::IceEvent => "ice-event",
+            Transport::IceGateway => "ice-gateway",
             Transport::Udp => "udp",
         }
     }
@@ -164,7 +172,7 @@ fn echo_main(role: &str) -> i32 {
     let (key, prefix) = role.split_once(':').unwrap_or((role, ""));
     let result = match Transport::from_key(key) {
         Some(Transport::IceDeadline) => echo_ice(prefix, true),
-        Some(Transport::IceEvent) => echo_ice(prefix, false),
+        Some(Transport::IceEvent | Transport::IceGateway) => echo_ice(prefix, false),
         Some(Transport::Udp) => echo_udp(),
         None => Err(format!("unknown transport '{key}' in {ECHO_ENV}")),
     };
@@ -600,14 +608,18 @@ struct Outcome {
 /// CPU time of this process (getrusage, µs resolution) and of the peer (/proc, clock ticks), s.
 fn cpu_seconds(peer: &Peer) -> f64 {
     let own = schemas::timing::cpu_usage().process_s;
-    let Some(pid) = peer.child.as_ref().map(Child::id) else { return own };
+    own + peer.child.as_ref().map_or(0.0, |c| child_cpu_seconds(c.id()))
+}
+
+/// User and system time of process `pid` (/proc, clock ticks), s.
+fn child_cpu_seconds(pid: u32) -> f64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
     let fields: Vec<&str> =
         stat.rsplit_once(')').map_or(Vec::new(), |(_, rest)| rest.split_whitespace().collect());
     let tick = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
     // SAFETY: sysconf has no preconditions.
     let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-    own + (tick(11) + tick(12)) / ticks
+    (tick(11) + tick(12)) / ticks
 }
 
 /// Warm-up, then `samples` round trips paced with `lead` (0: a plain sleep to each deadline),
@@ -694,9 +706,60 @@ fn run_udp(samples: usize) -> BenchResult<Outcome> {
     finish(&mut link, peer, measured)
 }
 
+/// The gateway pair: the plant side's in domain `<prefix>a`, listening on a free port of
+/// 127.0.0.1, the remote side's in `<prefix>b`, connecting to it. Prints each gateway's CPU.
+fn run_gateways(prefix: &str, samples: usize) -> BenchResult<Outcome> {
+    let gateway = system_tests::profile_dir().join("gtm-gateway");
+    if !gateway.is_file() {
+        return Err(format!("{} is missing (cargo build --release --workspace)", gateway.display()));
+    }
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_err(|e| format!("a free port: {e}"))?
+        .port();
+    let (endpoint, a, b) = (format!("tcp/127.0.0.1:{port}"), format!("{prefix}a"), format!("{prefix}b"));
+    let spawn = |domain: &str, side: &str, flag: &str| {
+        std::process::Command::new(&gateway)
+            .args(["--prefix", domain, "--side", side, "--flight", prefix, flag, &endpoint, "--quiet"])
+            .stdout(Stdio::null())
+            .spawn()
+            .map(|child| Peer { child: Some(child) })
+            .map_err(|e| format!("gtm-gateway: {e}"))
+    };
+    let gateways = [spawn(&a, "plant", "--listen")?, spawn(&b, "remote", "--connect")?];
+    let pids: Vec<u32> = gateways.iter().filter_map(|g| g.child.as_ref().map(Child::id)).collect();
+    let mut link = IceLink::open(&a, Duration::ZERO)?;
+    let (mut peer, _) = Peer::spawn(Transport::IceGateway, &b)?;
+    let (cpu_before, started) =
+        (pids.iter().map(|&p| child_cpu_seconds(p)).collect::<Vec<_>>(), Instant::now());
+    let measured = measure(&mut link, &mut peer, samples, Duration::ZERO);
+    let wall = started.elapsed().as_secs_f64();
+    for (side, (&pid, before)) in ["plant side", "remote side"].iter().zip(pids.iter().zip(&cpu_before)) {
+        let cpu = child_cpu_seconds(pid) - before;
+        println!(
+            "  gateway, {side}: {:.1} % of a core ({:.1} µs of CPU per round trip)",
+            100.0 * cpu / wall,
+            cpu * 1e6 / (wall * 1e3)
+        );
+    }
+    let result = finish(&mut link, peer, measured);
+    drop(link);
+    for g in gateways {
+        if let Some(c) = &g.child {
+            // SAFETY: a signal to our own, not yet reaped, child.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        }
+        let _ = g.stop();
+    }
+    let _ = services::remove_domain(&a);
+    let _ = services::remove_domain(&b);
+    result
+}
+
 fn run(transport: Transport, index: usize, samples: usize) -> BenchResult<Outcome> {
     match transport {
         Transport::Udp => run_udp(samples),
+        Transport::IceGateway => run_gateways(&format!("bench{}_{index}", std::process::id()), samples),
         _ => run_ice(transport, &format!("bench{}_{index}", std::process::id()), samples),
     }
 }
