@@ -181,10 +181,18 @@ fn real_time_at_one_kilohertz_through_the_gateways_answers_every_state_or_counts
         number(&p, &["round_trip_us", "p999"]),
     );
     assert_eq!(steps, 10_000.0);
-    // Every state crossed; each was answered across the link, or counted unanswered.
+    // Every state crossed, every command the controller sent came back (but those in flight
+    // when the gateways stopped), and each step was flown on an answer or counted unanswered.
+    // (A controller answers the newest state it finds, so a state that arrived late beside
+    // its successor gets no command of its own.)
     assert!(number(&a["services"]["gtm/plant/state"], &["sent"]) >= steps, "{a}");
-    assert!(number(&a["services"]["gtm/controller/command"], &["received"]) + missing >= steps, "{a}");
     assert!(number(&b["services"]["gtm/plant/state"], &["received"]) >= steps, "{b}");
+    let (sent, received) = (
+        number(&b["services"]["gtm/controller/command"], &["sent"]),
+        number(&a["services"]["gtm/controller/command"], &["received"]),
+    );
+    assert!(received + 2.0 >= sent, "{sent} commands sent, {received} crossed");
+    assert_eq!(applied + missing, steps, "{p}");
     // Loose, CI-safe: most answers come back within the 0.5 ms window on a 2-core host that
     // runs the plant, the controller and both gateways.
     assert!(late <= 0.5 * steps, "{late} of {steps} answers after the window: {p}");
