@@ -8,7 +8,10 @@ use std::time::Duration;
 
 use schemas::wire::plant_flags;
 use std::time::Instant;
-use system_tests::{doublet_scenario, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch};
+use system_tests::{
+    assert_domain_gone, doublet_scenario, exclusive, json, number, pid_of, pids_of, prefix, scenario,
+    scratch_dir, signal, Proc, Watch,
+};
 
 /// A TCP port free on 127.0.0.1 now.
 fn free_port() -> u16 {
@@ -411,4 +414,185 @@ fn a_peer_without_the_credentials_is_refused() {
     assert_eq!(b["peers"].as_array().map(Vec::len), Some(1), "{b}");
     assert_eq!(number(&a["services"]["gtm/controller/command"], &["received"]), 0.0, "{a}");
     assert!(a["refused"].as_object().unwrap().values().all(|v| v == 0), "{a}");
+}
+
+impl Hosts {
+    /// `gtm fly` at one end of the link in `domain`, writing to `out`: `end` is
+    /// `--remote-controller` (listening on the hosts' endpoint) or `--remote-plant`
+    /// (connecting to it).
+    fn gtm_fly(&self, end: &str, domain: &str, out: &Path, path: &Path, extra: &[&str]) -> Proc {
+        let endpoint = if end == "--remote-controller" { "--listen" } else { "--connect" };
+        let (s, o) = (path.to_str().unwrap(), out.to_str().unwrap());
+        let args = ["fly", end, endpoint, &self.endpoint, "--flight", &self.flight, "--prefix", domain];
+        Proc::spawn("gtm", &[&args[..], &["--scenario", s, "--out", o, "--no-plots"], extra].concat())
+    }
+
+    /// Both ends flown by `gtm fly`, the controller's host first (it waits for the plant's),
+    /// until both have exited 0; returns their stdout-less stderr and the two directories.
+    fn gtm_fly_both(&self, path: &Path, plant_extra: &[&str], during: impl FnOnce()) -> (PathBuf, PathBuf) {
+        let (out_a, out_b) = (self.dir.join("host_a"), self.dir.join("host_b"));
+        let b = self.gtm_fly("--remote-plant", &self.remote_domain, &out_b, path, &[]);
+        std::thread::sleep(Duration::from_millis(500));
+        let a = self.gtm_fly("--remote-controller", &self.plant_domain, &out_a, path, plant_extra);
+        during();
+        let (status, stderr) = a.finish(Duration::from_secs(300));
+        assert!(status.success(), "gtm fly --remote-controller: {status}: {stderr}");
+        println!("plant's host:\n{stderr}");
+        let (status, stderr) = b.finish(Duration::from_secs(60));
+        assert!(status.success(), "gtm fly --remote-plant: {status}: {stderr}");
+        println!("controller's host:\n{stderr}");
+        for domain in [&self.plant_domain, &self.remote_domain] {
+            assert_domain_gone(domain);
+        }
+        (out_a, out_b)
+    }
+}
+
+/// `gtm fly --remote-controller` on one "host" and `gtm fly --remote-plant` on the other fly
+/// the scenario in lockstep as one `gtm fly --lockstep` does: the plant's log and the
+/// controller's log are bit-identical to the one-host flight's, each end's summary names the
+/// link, and nothing of either domain is left.
+#[test]
+fn gtm_fly_across_hosts_in_lockstep_logs_what_one_host_logs() {
+    let _one_at_a_time = exclusive();
+    let text = doublet_scenario(4.0);
+    let one_host = scratch_dir("gw_fly_one_host");
+    let path = scenario(&one_host, "scenario.toml", &text);
+    let (s, d) = (path.to_str().unwrap(), one_host.to_str().unwrap());
+    let p = prefix("gw_fly_one_host");
+    let fly = Proc::spawn(
+        "gtm",
+        &["fly", "--lockstep", "--no-bridge", "--no-plots", "--prefix", &p, "--scenario", s, "--out", d],
+    );
+    let (status, stderr) = fly.finish(Duration::from_secs(300));
+    assert!(status.success(), "gtm fly --lockstep: {status}: {stderr}");
+    let hosts = Hosts::new("gw_fly_lockstep");
+    let path = scenario(&hosts.dir, "scenario.toml", &text);
+    let (a, b) = hosts.gtm_fly_both(&path, &["--lockstep", "--no-bridge"], || ());
+    let same = |name: &str, dir: &Path| {
+        let read = |d: &Path| std::fs::read(d.join(name)).unwrap_or_else(|e| panic!("{name} in {d:?}: {e}"));
+        assert!(read(&one_host) == read(dir), "{name} across hosts differs from the one-host flight's");
+    };
+    same("log.csv", &a);
+    same("controller.csv", &b);
+    let (fa, fb) = (json(&a.join("fly_summary.json")), json(&b.join("fly_summary.json")));
+    assert_eq!(number(&fa, &["plant", "steps"]), 4000.0, "{fa}");
+    assert_eq!(number(&fa, &["plant", "missing_commands"]), 0.0, "{fa}");
+    assert_eq!(fa["flight"].as_str(), Some(hosts.flight.as_str()), "{fa}");
+    assert_eq!(fa["gateway"]["peers"].as_array().map(Vec::len), Some(1), "{fa}");
+    assert!(fa["controller"].is_null(), "the plant's host ran no controller: {fa}");
+    let flags = number(&fb, &["plant_last_status", "flags"]) as u32;
+    assert_ne!(flags & plant_flags::FINISHED, 0, "{fb}");
+    assert_eq!(number(&fb, &["controller", "commands_sent"]), 4001.0, "{fb}");
+    assert_eq!(number(&fb, &["gateway", "services", "gtm/plant/state", "received"]), 4001.0, "{fb}");
+}
+
+/// Real time across hosts with the link broken mid-flight: the controller's host's gateway is
+/// killed; its `gtm fly` restarts it and lists the episode; the plant was in FAILSAFE within
+/// its timeout meanwhile, flew on, and the controller took it back.
+#[test]
+fn gtm_fly_across_hosts_restarts_a_killed_gateway_and_the_plant_flies_on() {
+    let _one_at_a_time = exclusive();
+    let hosts = Hosts::new("gw_fly_kill");
+    let path = scenario(&hosts.dir, "scenario.toml", &doublet_scenario(8.0));
+    let mut at = 0.0;
+    let (a, b) = hosts.gtm_fly_both(&path, &["--no-bridge"], || {
+        let watch = Watch::new(&hosts.plant_domain, "gw-fly-kill-watch");
+        at = watch.until(3.0).header.sim_time_s;
+        signal(pid_of("gtm-gateway", &hosts.remote_domain), libc::SIGKILL);
+    });
+    let (fa, fb) = (json(&a.join("fly_summary.json")), json(&b.join("fly_summary.json")));
+    let episodes = &fb["supervision"]["episodes"];
+    println!(
+        "killed at t = {at:.3} s; the controller's host's episodes {episodes}; the plant's FAILSAFE {}",
+        fa["plant"]["failsafe"]
+    );
+    assert_eq!(episodes.as_array().map(Vec::len), Some(1), "{fb}");
+    assert_eq!(episodes[0]["process"], "gtm-gateway", "{fb}");
+    assert_eq!(episodes[0]["restart"]["generation"], 2, "{fb}");
+    assert_eq!(number(&fb, &["supervision", "restarts", "gateway"]), 1.0, "{fb}");
+    let plant = &fa["plant"];
+    assert_eq!(number(plant, &["steps"]), 8000.0, "the plant flew on: {fa}");
+    assert_eq!(plant["ended_in_failsafe"], false, "{fa}");
+    let failsafe = plant["failsafe"].as_array().expect("FAILSAFE intervals");
+    let first = failsafe.iter().find(|i| number(i, &["start_s"]) >= at).expect("a FAILSAFE after the kill");
+    let (start, end) = (number(first, &["start_s"]), number(first, &["end_s"]));
+    // The timeout (20 ms) and a loose margin for the kill's delivery on a loaded host.
+    assert!(start - at < 0.5, "FAILSAFE at {start} s, the gateway killed at {at} s");
+    assert!(end - start < 5.0, "the controller was back at {end} s only: {first}");
+}
+
+/// What a user gets wrong: `--remote-plant` with a mode or a bridge (the plant's host decides
+/// those), endpoints without their end, a wait out of range; and a plant's host that never
+/// answers, which is an error naming the wait, with nothing of the domain left behind.
+#[test]
+fn gtm_fly_across_hosts_refuses_wrong_arguments_and_a_silent_plant_host() {
+    let dir = scratch_dir("gw_fly_wrong");
+    let refused = |args: &[&str], code: i32, says: &str| {
+        let (status, stderr) =
+            Proc::spawn("gtm", &[&["fly"][..], args].concat()).finish(Duration::from_secs(60));
+        assert_eq!(status.code(), Some(code), "gtm fly {args:?}: {stderr}");
+        assert!(stderr.contains(says), "gtm fly {args:?}: expected '{says}' in: {stderr}");
+    };
+    refused(&["--remote-plant", "--lockstep"], 2, "--lockstep");
+    refused(&["--remote-plant", "--gcs", "127.0.0.1:14550"], 2, "--gcs");
+    refused(&["--remote-plant", "--remote-controller"], 2, "--remote-controller");
+    refused(&["--listen", "tcp/127.0.0.1:7447"], 2, "--remote-controller");
+    refused(&["--remote-controller", "--connect", "tcp/127.0.0.1:7447"], 1, "--connect");
+    refused(&["--remote-plant", "--listen", "tcp/127.0.0.1:7447"], 1, "--listen");
+    refused(&["--flight", "f"], 2, "--flight");
+    refused(&["--remote-plant", "--link-wait", "0.5"], 1, "--link-wait");
+    let p = prefix("gw_fly_silent");
+    let out = dir.join("silent");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let o = out.to_str().unwrap();
+    let args = ["--remote-plant", "--connect", &endpoint, "--link-wait", "2", "--prefix", &p, "--out", o];
+    refused(&args, 1, "no word from the plant's host within 2 s");
+    assert_domain_gone(&p);
+}
+
+/// The user kills the controller's host's `gtm fly` outright mid-flight (its processes follow
+/// it) and starts it again: the plant is in FAILSAFE meanwhile and flies on, the new
+/// controller takes it back with the next epoch (bumpless, from what the plant applies), and
+/// both ends finish normally.
+#[test]
+fn a_controller_host_killed_and_started_again_takes_the_plant_back() {
+    let _one_at_a_time = exclusive();
+    let hosts = Hosts::new("gw_fly_again");
+    let path = scenario(&hosts.dir, "scenario.toml", &doublet_scenario(10.0));
+    let (out_a, out_b) = (hosts.dir.join("host_a"), hosts.dir.join("host_b"));
+    let a = hosts.gtm_fly("--remote-controller", &hosts.plant_domain, &out_a, &path, &["--no-bridge"]);
+    let b = hosts.gtm_fly("--remote-plant", &hosts.remote_domain, &out_b, &path, &[]);
+    let watch = Watch::new(&hosts.plant_domain, "gw-fly-again-watch");
+    let before = watch.until(3.0);
+    b.signal(libc::SIGKILL);
+    drop(b.finish(Duration::from_secs(10)));
+    let give_up = Instant::now() + Duration::from_secs(10);
+    while ["gtm-controller", "gtm-gateway"].iter().any(|exe| !pids_of(exe, &hosts.remote_domain).is_empty()) {
+        assert!(Instant::now() < give_up, "the killed gtm fly's processes are still running");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let gone = watch.newest(Duration::from_secs(1)).expect("plant states");
+    let again = hosts.gtm_fly("--remote-plant", &hosts.remote_domain, &out_b, &path, &[]);
+    let (status, stderr) = a.finish(Duration::from_secs(120));
+    assert!(status.success(), "gtm fly --remote-controller: {status}: {stderr}");
+    let (status, stderr) = again.finish(Duration::from_secs(60));
+    assert!(status.success(), "the second gtm fly --remote-plant: {status}: {stderr}");
+    // The plant's domain holds this test's watch still.
+    assert_domain_gone(&hosts.remote_domain);
+    let plant = json(&out_a.join("plant_summary.json"));
+    println!(
+        "killed at t = {:.3} s; its processes gone at t = {:.3} s; the plant's FAILSAFE {}",
+        before.header.sim_time_s, gone.header.sim_time_s, plant["failsafe"]
+    );
+    assert_eq!(number(&plant, &["steps"]), 10_000.0, "{plant}");
+    assert_eq!(plant["ended_in_failsafe"], false, "{plant}");
+    assert_eq!(number(&plant, &["authority", "epoch"]), f64::from(before.authority_epoch + 1), "{plant}");
+    let failsafe = plant["failsafe"].as_array().expect("FAILSAFE intervals");
+    let episode =
+        failsafe.iter().find(|i| number(i, &["start_s"]) >= before.header.sim_time_s).expect("the episode");
+    assert!(number(episode, &["start_s"]) <= gone.header.sim_time_s + 0.5, "{episode}");
+    assert_eq!(number(episode, &["holder", "epoch"]), f64::from(before.authority_epoch + 1), "{episode}");
+    let b = json(&out_b.join("fly_summary.json"));
+    assert_ne!(number(&b, &["plant_last_status", "flags"]) as u32 & plant_flags::FINISHED, 0, "{b}");
 }

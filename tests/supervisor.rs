@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 use schemas::services;
 use schemas::wire::PlantState;
 use system_tests::{
-    assert_rows_1ms_apart, csv_columns, exclusive, json, number, prefix, scenario, scratch_dir, Proc, Watch,
+    assert_domain_gone, assert_rows_1ms_apart, csv_columns, exclusive, json, number, pid_of, pids_of, prefix,
+    scenario, scratch_dir, signal, Proc, Watch,
 };
 
 /// A flight of `duration` s: trim, then a 15° bank held from 3 s; every step logged; no plots.
@@ -21,39 +22,6 @@ fn bank_hold(duration: f64, extra: &str) -> String {
         "name = \"bank hold\"\nduration_s = {duration}\n[model]\nn = 5\n[output]\nlog_rate_hz = 1000.0\n\
          plots = false\n{extra}\n[[setpoint]]\ntime_s = 1.0\nramp_s = 2.0\nphi_rad = 0.2618\n"
     )
-}
-
-/// The process ids whose command line runs `exe` in domain `prefix`.
-fn pids_of(exe: &str, prefix: &str) -> Vec<i32> {
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
-        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else { continue };
-        let args: Vec<String> =
-            raw.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        let runs = args.first().is_some_and(|a| Path::new(a).file_name().is_some_and(|f| f == exe));
-        if runs && args.iter().any(|a| a == prefix) {
-            pids.push(pid);
-        }
-    }
-    pids
-}
-
-/// The one process running `exe` in domain `prefix`, within 10 s.
-fn pid_of(exe: &str, prefix: &str) -> i32 {
-    let give_up = Instant::now() + Duration::from_secs(10);
-    loop {
-        match pids_of(exe, prefix)[..] {
-            [pid] => return pid,
-            _ if Instant::now() > give_up => panic!("no single {exe} in domain {prefix}"),
-            _ => std::thread::sleep(Duration::from_millis(20)),
-        }
-    }
-}
-
-fn signal(pid: i32, signal: i32) {
-    // SAFETY: a signal to a process of this test's own flight.
-    assert_eq!(unsafe { libc::kill(pid, signal) }, 0, "kill {pid}");
 }
 
 /// A `gtm fly` of scenario `text` in its own domain and directory.
@@ -114,21 +82,6 @@ fn reference_flight(test: &str, text: &str) -> PathBuf {
     let (code, stderr, dir, _) = flight.finish();
     assert_eq!(code, Some(0), "the reference flight: {stderr}");
     dir
-}
-
-/// Nothing of domain `prefix` is left running or in /dev/shm.
-fn assert_domain_gone(prefix: &str) {
-    for exe in ["gtm-plant", "gtm-controller", "gtm-bridge"] {
-        assert!(pids_of(exe, prefix).is_empty(), "{exe} of {prefix} still running");
-    }
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&format!("{prefix}_")))
-        .collect();
-    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
 }
 
 /// The supervision record of `fly_summary.json`.

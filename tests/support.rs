@@ -273,3 +273,52 @@ pub fn run_tool(what: &str, args: &[&str]) {
     );
     print!("{}", String::from_utf8_lossy(&out.stdout));
 }
+
+/// The process ids whose command line runs `exe` in domain `prefix`.
+pub fn pids_of(exe: &str, prefix: &str) -> Vec<i32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(raw) = std::fs::read(entry.path().join("cmdline")) else { continue };
+        let args: Vec<String> =
+            raw.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        let runs = args.first().is_some_and(|a| Path::new(a).file_name().is_some_and(|f| f == exe));
+        if runs && args.iter().any(|a| a == prefix) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// The one process running `exe` in domain `prefix`, within 10 s.
+pub fn pid_of(exe: &str, prefix: &str) -> i32 {
+    let give_up = Instant::now() + Duration::from_secs(10);
+    loop {
+        match pids_of(exe, prefix)[..] {
+            [pid] => return pid,
+            _ if Instant::now() > give_up => panic!("no single {exe} in domain {prefix}"),
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+/// Sends `signal` to process `pid` of the test's own flight.
+pub fn signal(pid: i32, signal: i32) {
+    // SAFETY: a signal to a process of this test's own flight.
+    assert_eq!(unsafe { libc::kill(pid, signal) }, 0, "kill {pid}");
+}
+
+/// Nothing of domain `prefix` is left running or in /dev/shm.
+pub fn assert_domain_gone(prefix: &str) {
+    for exe in ["gtm-plant", "gtm-controller", "gtm-bridge", "gtm-gateway"] {
+        assert!(pids_of(exe, prefix).is_empty(), "{exe} of {prefix} still running");
+    }
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&format!("{prefix}_")))
+        .collect();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+}

@@ -90,6 +90,7 @@ pub fn run_compare(args: &CompareArgs) -> Result<String, CliError> {
                 bridge: None,
                 // A law that fails is the finding: flown on in FAILSAFE, not restarted.
                 policy: Policy { restart: RestartPolicy::Never, ..Policy::default() },
+                link: None,
             };
             let failure = run_fly(&fly).err().map(|e| e.to_string());
             runs.push(collect(&name, law, &out, failure)?);

@@ -4,6 +4,11 @@
 //! fast as possible) under the supervisor of [`super::supervise`] (a failed or hung controller
 //! or bridge is an episode answered by the restart policy), stops the bridge when the plant is
 //! done, reaps the children, removes the domain, and prints and writes the summary with plots.
+//!
+//! Across hosts (docs/runtime.md §12), one `gtm fly` runs on each: `--remote-controller` on
+//! the plant's host (the plant, the bridge and a listening `gtm-gateway`, no controller) and
+//! `--remote-plant` on the controller's (the controller and a connecting gateway, started once
+//! the plant's host has answered with its reference profile).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -13,7 +18,7 @@ use std::time::{Duration, Instant};
 use schemas::services;
 use schemas::summary::{BridgeSummary, ControllerSummary, LatencyUs, PlantSummary, Tracking};
 use schemas::timing::CpuShare;
-use schemas::wire::SampleHeader;
+use schemas::wire::{plant_flags, ReferenceProfile, SampleHeader};
 
 use super::supervise::{self, Policy, Recipe, Role, Supervision, Supervisor};
 use super::CliError;
@@ -44,6 +49,84 @@ pub struct FlyArgs {
     pub bridge: Option<Option<String>>,
     /// What to do when the controller or the bridge fails (docs/runtime.md §9).
     pub policy: Policy,
+    /// A flight across hosts: this host's end of it; `None` flies everything here.
+    pub link: Option<Link>,
+}
+
+/// This host's end of a flight across hosts.
+#[derive(Clone, Debug, PartialEq)]
+pub enum End {
+    /// The plant (and the bridge) fly here, for a controller on another host; the gateway
+    /// listens on these endpoints (the gateway's default when empty: loopback).
+    Plant {
+        /// `--listen` endpoints.
+        listen: Vec<String>,
+    },
+    /// The controller flies here, against the plant of the host at these endpoints (the
+    /// gateway's default when empty: loopback).
+    Controller {
+        /// `--connect` endpoints.
+        connect: Vec<String>,
+    },
+}
+
+/// A flight across hosts through a pair of `gtm-gateway`s (docs/runtime.md §12).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Link {
+    /// Which end this host is.
+    pub end: End,
+    /// The flight's name on Zenoh: both hosts must give the same.
+    pub flight: String,
+    /// The gateway's configuration file (TLS, authentication, services).
+    pub config: Option<PathBuf>,
+    /// How long one end waits for the other: the plant for its first command, the
+    /// controller's host for the plant's (and the longest silence of the plant's host it
+    /// bears before the flight counts as lost).
+    pub wait: Duration,
+}
+
+impl Link {
+    /// The longest wait `--link-wait` takes, s.
+    pub const LONGEST_WAIT_S: f64 = 86_400.0;
+
+    /// The link from the command line, checked: `wait_s` 1 s to a day.
+    pub fn new(end: End, flight: String, config: Option<PathBuf>, wait_s: f64) -> Result<Self, CliError> {
+        if !(1.0..=Self::LONGEST_WAIT_S).contains(&wait_s) {
+            return Err(CliError::Argument {
+                name: "--link-wait",
+                reason: format!("{wait_s} s: must be 1 to {} s", Self::LONGEST_WAIT_S),
+            });
+        }
+        Ok(Self { end, flight, config, wait: Duration::from_secs_f64(wait_s) })
+    }
+
+    /// The gateway of this end in domain `prefix`, its summary in `out`.
+    fn gateway(&self, prefix: &str, out: &Path) -> Result<Process, CliError> {
+        let mut p = Process::new(sibling(Role::Gateway.name())?);
+        p.arg("--prefix").arg(prefix).arg("--flight").arg(&self.flight).arg("--out").arg(out).arg("--quiet");
+        if let Some(c) = &self.config {
+            p.arg("--config").arg(c);
+        }
+        let (side, option, endpoints) = match &self.end {
+            End::Plant { listen } => ("plant", "--listen", listen),
+            End::Controller { connect } => ("remote", "--connect", connect),
+        };
+        p.args(["--side", side]);
+        for e in endpoints {
+            p.arg(option).arg(e);
+        }
+        Ok(p)
+    }
+
+    /// The command to run on the other host, for the message at the start.
+    fn other_end(&self, scenario: Option<&Path>) -> String {
+        let connect = match &self.end {
+            End::Plant { listen } => listen.iter().map(|e| format!(" --connect {e}")).collect::<String>(),
+            End::Controller { .. } => String::new(),
+        };
+        let scenario = scenario.map_or(String::new(), |s| format!(" --scenario {}", s.display()));
+        format!("gtm fly --remote-plant --flight {}{connect}{scenario}", self.flight)
+    }
 }
 
 /// A flight that reached its end.
@@ -96,13 +179,15 @@ fn swap_command(prefix: &str, scenario: Option<&Path>) -> String {
 
 /// Flies the scenario under the supervisor; returns the printed summary and how it ended.
 pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
+    if let Some(link @ Link { end: End::Controller { .. }, .. }) = &args.link {
+        return run_controller_host(args, link);
+    }
     let (scenario, source, base) = load_flight(args.scenario.as_deref(), args.n).map_err(CliError::Sim)?;
     let prepared = sim::prepare(scenario, &source, &base).map_err(CliError::Sim)?;
     let plant_exe = sibling("gtm-plant")?;
     let controller_exe = sibling("gtm-controller")?;
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::output(args.out.display(), e))?;
-    let prefix = args.prefix.clone().unwrap_or_else(|| format!("gtm_fly_{}", std::process::id()));
-    let ipc = |e: services::IpcError| CliError::output("iceoryx2", e);
+    let prefix = flight_prefix(args);
     services::remove_dead_nodes(&prefix).map_err(ipc)?;
     let node = services::node(&prefix, "gtm-fly").map_err(ipc)?;
     let reference = services::reference_sender(&node).map_err(ipc)?;
@@ -132,6 +217,9 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
     }
     let mut plant = with_order(common(&plant_exe));
     plant.args(["--mode", mode]).arg("--out").arg(&args.out);
+    if let Some(link) = &args.link {
+        plant.arg("--first-command-wait").arg(link.wait.as_secs_f64().to_string());
+    }
     if let (Some(p), false) = (args.rt_priority, args.lockstep) {
         // One priority for both: with two cores the controller shares one with the plant's
         // elastic thread, which polls (yielding) for its job as the controller computes it;
@@ -141,10 +229,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         plant.arg("--rt-priority").arg(&p);
         controller.arg("--rt-priority").arg(&p);
     }
-    // Outputs an earlier flight left must not pass for this one's.
-    for name in ["controller_summary.json", "bridge_summary.json", "plant_summary.json"] {
-        let _ = std::fs::remove_file(args.out.join(name));
-    }
+    remove_stale_outputs(&args.out);
     let out = args.out.clone();
     let controller_recipe: Recipe = Box::new(move |generation| {
         let dir = supervise::controller_out(&out, generation);
@@ -160,7 +245,13 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         }
         Ok(p)
     });
-    let mut processes: Vec<(Role, Recipe)> = vec![(Role::Controller, controller_recipe)];
+    let mut processes: Vec<(Role, Recipe)> = match &args.link {
+        None => vec![(Role::Controller, controller_recipe)],
+        Some(link) => {
+            let gateway = link.gateway(&prefix, &args.out)?;
+            vec![(Role::Gateway, Box::new(move |_| Ok(clone_command(&gateway))))]
+        }
+    };
     if let Some(gcs) = &args.bridge {
         let mut bridge = common(&sibling(BRIDGE)?);
         bridge.arg("--out").arg(&args.out);
@@ -178,10 +269,21 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         prepared.scenario.duration_s,
         args.policy.restart.name()
     );
-    eprintln!("gtm fly: to change the law in flight: {}", swap_command(&prefix, args.scenario.as_deref()));
+    match &args.link {
+        None => eprintln!(
+            "gtm fly: to change the law in flight: {}",
+            swap_command(&prefix, args.scenario.as_deref())
+        ),
+        Some(link) => eprintln!(
+            "gtm fly: the plant waits {:.0} s for its controller from another host, flight '{}'; run there: {}",
+            link.wait.as_secs_f64(),
+            link.flight,
+            link.other_end(args.scenario.as_deref())
+        ),
+    }
     let floor = (!args.lockstep)
         .then(|| HostFloor::start(prepared.scenario.integrator.coupling_rate_hz, args.rt_priority));
-    let seen = supervisor.run(&reference, &status, prepared.scenario.duration_s);
+    let seen = supervisor.run(Some(&reference), &status, prepared.scenario.duration_s);
     let floor = floor.map(HostFloor::stop);
     drop((reference, status, node));
     // Every process the flight started is gone: what is left of the domain in /dev/shm goes
@@ -192,13 +294,7 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         return Err(CliError::output("gtm fly", format!("{why} (see its message above)")));
     }
     let wall = started.elapsed().as_secs_f64();
-    if let Some(code) = seen.bridge_failed {
-        // The ground station's view is lost, not the flight.
-        eprintln!(
-            "gtm fly: warning: {BRIDGE} ended with {}; the flight went on without it",
-            supervise::describe(&code)
-        );
-    }
+    warn_lost_helpers(&seen);
     let plant_ok = seen.plant_exit.is_some_and(|e| e.success());
     if !plant_ok {
         let exit = seen.plant_exit.map_or("an unknown status".into(), |e| supervise::describe(&e));
@@ -213,6 +309,265 @@ pub fn run_fly(args: &FlyArgs) -> Result<Flown, CliError> {
         ));
     }
     report(args, mode, &prefix, wall, floor.as_ref(), &seen)
+}
+
+fn ipc(e: services::IpcError) -> CliError {
+    CliError::output("iceoryx2", e)
+}
+
+/// The flight's iceoryx2 domain: `--prefix`, or a fresh one per run.
+fn flight_prefix(args: &FlyArgs) -> String {
+    args.prefix.clone().unwrap_or_else(|| format!("gtm_fly_{}", std::process::id()))
+}
+
+/// Outputs an earlier flight left in `out` must not pass for this one's.
+fn remove_stale_outputs(out: &Path) {
+    for name in
+        ["controller_summary.json", "bridge_summary.json", "plant_summary.json", "gateway_summary.json"]
+    {
+        let _ = std::fs::remove_file(out.join(name));
+    }
+}
+
+/// A warning for each helper (the bridge, the gateway) that failed and was not restarted:
+/// the ground station's view or the link is lost, not the flight.
+fn warn_lost_helpers(seen: &Supervision) {
+    let lost = [(Role::Bridge, seen.bridge_failed), (Role::Gateway, seen.gateway_failed)];
+    for (role, exit) in lost {
+        if let Some(code) = exit {
+            eprintln!(
+                "gtm fly: warning: {} ended with {}; the flight went on without it",
+                role.name(),
+                supervise::describe(&code)
+            );
+        }
+    }
+}
+
+/// The controller's end of a flight across hosts: a gateway connecting to the plant's host,
+/// and, once that host's reference profile has crossed (the link is up, the plant ready), the
+/// controller under the supervisor until the plant's status says FINISHED.
+fn run_controller_host(args: &FlyArgs, link: &Link) -> Result<Flown, CliError> {
+    let (scenario, ..) = load_flight(args.scenario.as_deref(), args.n).map_err(CliError::Sim)?;
+    let controller_exe = sibling(Role::Controller.name())?;
+    std::fs::create_dir_all(&args.out).map_err(|e| CliError::output(args.out.display(), e))?;
+    let prefix = flight_prefix(args);
+    services::remove_dead_nodes(&prefix).map_err(ipc)?;
+    let node = services::node(&prefix, "gtm-fly").map_err(ipc)?;
+    let reference = services::reference_receiver(&node).map_err(ipc)?;
+    let status = services::plant_status_receiver(&node).map_err(ipc)?;
+    remove_stale_outputs(&args.out);
+    let mut controller = Process::new(controller_exe);
+    controller.arg("--prefix").arg(&prefix).arg("--quiet");
+    if let Some(s) = &args.scenario {
+        controller.arg("--scenario").arg(s);
+    }
+    if let Some(n) = args.n {
+        controller.arg("--n").arg(n.to_string());
+    }
+    if let Some(law) = args.law {
+        controller.args(["--law", law.name()]);
+    }
+    if let Some(p) = args.rt_priority {
+        controller.arg("--rt-priority").arg(p.to_string());
+    }
+    // The plant's silence it bears: the link's (the gateway reconnects), not the plant's end.
+    controller.arg("--connect-timeout").arg(link.wait.as_secs_f64().to_string());
+    let out = args.out.clone();
+    let controller_recipe: Recipe = Box::new(move |generation| {
+        let dir = supervise::controller_out(&out, generation);
+        std::fs::create_dir_all(&dir).map_err(|e| CliError::output(dir.display(), e))?;
+        let _ = std::fs::remove_file(dir.join("controller_summary.json"));
+        let mut p = clone_command(&controller);
+        // The profile is in the reference service's history already.
+        p.arg("--out").arg(&dir).args(["--reference-wait", "2"]);
+        Ok(p)
+    });
+    let gateway = link.gateway(&prefix, &args.out)?;
+    let started = Instant::now();
+    let mut supervisor = Supervisor::start(
+        vec![(Role::Gateway, Box::new(move |_| Ok(clone_command(&gateway))))],
+        args.policy,
+    )?
+    .plant_elsewhere(link.wait);
+    eprintln!(
+        "gtm fly: controller of flight '{}' in iceoryx2 domain '{prefix}', waiting up to {:.0} s for the plant's host (gtm fly --remote-controller there); controller restart: {}",
+        link.flight,
+        link.wait.as_secs_f64(),
+        args.policy.restart.name()
+    );
+    let answered = wait_for_plant_host(&reference, &mut supervisor, link.wait);
+    let seen = match answered {
+        Ok(()) => {
+            eprintln!("gtm fly: the plant's host answered; starting the controller");
+            eprintln!(
+                "gtm fly: to change the law in flight: {}",
+                swap_command(&prefix, args.scenario.as_deref())
+            );
+            supervisor
+                .add(Role::Controller, controller_recipe)
+                .and_then(|()| supervisor.run(None, &status, scenario.duration_s))
+        }
+        Err(e) => {
+            // Its gateway goes before the domain is removed.
+            drop(supervisor);
+            Err(e)
+        }
+    };
+    drop((reference, status, node));
+    let _ = services::remove_domain(&prefix);
+    let seen = seen?;
+    if let Some(why) = &seen.startup_failure {
+        return Err(CliError::output("gtm fly", format!("{why} (see its message above)")));
+    }
+    warn_lost_helpers(&seen);
+    report_controller_host(args, link, &prefix, started.elapsed().as_secs_f64(), &seen)
+}
+
+/// Waits for the reference profile of the plant's host to cross (its `gtm fly` publishes it
+/// before the plant starts), tending the gateway meanwhile.
+fn wait_for_plant_host(
+    reference: &services::Receiver<ReferenceProfile>,
+    supervisor: &mut Supervisor,
+    wait: Duration,
+) -> Result<(), CliError> {
+    let until = Instant::now() + wait;
+    loop {
+        if let Some(why) = supervisor.tend()? {
+            return Err(CliError::output("gtm fly", format!("{why} (see its message above)")));
+        }
+        reference.refresh();
+        if reference.try_receive().map_err(ipc)?.is_some() {
+            return Ok(());
+        }
+        if services::termination_requested() {
+            return Err(CliError::output("gtm fly", "stopped by a signal before the plant's host answered"));
+        }
+        if Instant::now() >= until {
+            return Err(CliError::output(
+                "gtm fly",
+                format!(
+                    "no word from the plant's host within {:.0} s: is `gtm fly --remote-controller` running there, with the same --flight, and does --connect name its --listen endpoint?",
+                    wait.as_secs_f64()
+                ),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The summary of the controller's end of a flight across hosts: the law and tracking from
+/// the controller's summary, the link from the gateway's, the episodes.
+fn report_controller_host(
+    args: &FlyArgs,
+    link: &Link,
+    prefix: &str,
+    wall: f64,
+    seen: &Supervision,
+) -> Result<Flown, CliError> {
+    let latest = latest_controller(&args.out, seen.generations.controller)?;
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "closed-loop flight across hosts, the controller's end: flight '{}' in domain '{prefix}'",
+        link.flight
+    );
+    let last = seen.last_status;
+    let _ = writeln!(
+        t,
+        "plant          on the other host (its summary is there); last status at t = {:.2} s{}; {wall:.1} s in all",
+        seen.last_sim_time_s,
+        last.map_or(" (none arrived)", |s| if s.flags & plant_flags::FINISHED != 0 { ", finished" } else { "" })
+    );
+    match &latest {
+        Some((generation, c)) => {
+            controller_lines(&mut t, c, *generation, &args.out);
+            let a = &c.state_age_us;
+            // Lockstep states have no deadline.
+            let age = (a.samples > 0).then(|| {
+                format!("; state age at the controller, after its deadline: p50 {:.1} µs, p99 {:.1} µs (the two hosts' clocks)", a.p50, a.p99)
+            });
+            let _ =
+                writeln!(t, "controller     {} commands sent{}", c.commands_sent, age.unwrap_or_default());
+        }
+        None => {
+            let _ = writeln!(
+                t,
+                "law            no controller summary: the controller was lost and not restarted"
+            );
+        }
+    }
+    let gateway = gateway_line(&mut t, &args.out)?;
+    let supervision = supervision_json(args, seen, None);
+    episode_lines(&mut t, &supervision);
+    let _ = writeln!(
+        t,
+        "cpu            of one core: controller {}",
+        latest.as_ref().map_or("-".to_string(), |(_, c)| cpu_share(&c.cpu))
+    );
+    let finished = last.is_some_and(|s| s.flags & plant_flags::FINISHED != 0);
+    let ended_in_failsafe = finished && last.is_some_and(|s| s.flags & plant_flags::FAILSAFE != 0);
+    if !finished && seen.plant_lost.is_none() {
+        let _ = writeln!(
+            t,
+            "stopped        by a signal at t = {:.2} s; the plant's host flies on (in FAILSAFE until a controller takes it)",
+            seen.last_sim_time_s
+        );
+    }
+    let combined = serde_json::json!({
+        "mode": "remote-plant", "prefix": prefix, "flight": link.flight,
+        "controller": latest.as_ref().map(|(_, c)| c), "gateway": gateway,
+        "plant_last_status": last.map(|s| serde_json::json!({
+            "sim_time_s": s.header.sim_time_s, "flags": s.flags,
+            "authority": {"controller": s.authority_controller, "epoch": s.authority_epoch},
+        })),
+        "plant_lost": seen.plant_lost, "supervision": supervision
+    });
+    gtm_runtime::write_json(&args.out.join("fly_summary.json"), &combined)
+        .map_err(|e| CliError::output("gtm fly", e))?;
+    let mut files = vec!["fly_summary.json".to_string()];
+    if let Some((g, _)) = &latest {
+        let path = supervise::controller_out(&args.out, *g).join("controller.csv");
+        files.insert(0, path.strip_prefix(&args.out).unwrap_or(&path).display().to_string());
+        if args.plots {
+            crate::plot::tracking(&read_log(&path)?, &args.out.join("tracking.svg"))?;
+            files.push("tracking.svg".into());
+        }
+    }
+    let _ = writeln!(t, "wrote          {} in {}", files.join(", "), args.out.display());
+    if let Some(why) = &seen.plant_lost {
+        return Err(CliError::output(
+            "gtm fly",
+            format!("{why}: the flight is lost. Kept in {}: {}", args.out.display(), files.join(", ")),
+        ));
+    }
+    if ended_in_failsafe {
+        let _ = writeln!(t, "ended          in FAILSAFE: no controller had authority at the end (exit code {FLOWN_IN_FAILSAFE})");
+    }
+    Ok(Flown { text: t, ended_in_failsafe })
+}
+
+/// The link's line from `gateway_summary.json` in `out` (none when the gateway wrote none);
+/// returns the summary for `fly_summary.json`.
+fn gateway_line(t: &mut String, out: &Path) -> Result<Option<serde_json::Value>, CliError> {
+    let Some(g) = read_if_written::<serde_json::Value>(&out.join("gateway_summary.json"))? else {
+        let _ = writeln!(t, "link           the gateway wrote no summary (see its message above)");
+        return Ok(None);
+    };
+    let count = |service: &str, what: &str| g["services"][service][what].as_u64().unwrap_or(0);
+    let refused: u64 = g["refused"].as_object().map_or(0, |r| r.values().filter_map(|v| v.as_u64()).sum());
+    let peers = g["peers"].as_array().map_or(0, Vec::len);
+    let _ = writeln!(
+        t,
+        "link           gtm-gateway ({} side, Zenoh {}): {peers} peer(s); states sent {} / received {}, commands sent {} / received {}; {refused} samples refused",
+        g["side"].as_str().unwrap_or("?"),
+        g["zenoh_id"].as_str().unwrap_or("?"),
+        count("gtm/plant/state", "sent"),
+        count("gtm/plant/state", "received"),
+        count("gtm/controller/command", "sent"),
+        count("gtm/controller/command", "received"),
+    );
+    Ok(Some(g))
 }
 
 /// The host's own floor: a bare sleep loop at the plant's rate (and priority), in a thread of
@@ -341,9 +696,12 @@ fn report(
     seen: &Supervision,
 ) -> Result<Flown, CliError> {
     let plant: PlantSummary = read_summary(&args.out.join("plant_summary.json"))?;
-    let latest = latest_controller(&args.out, seen.generations.0)?;
+    let latest = latest_controller(&args.out, seen.generations.controller)?;
     let mut t = String::new();
-    let _ = writeln!(t, "closed-loop flight ({mode}) in domain '{prefix}'");
+    let across = args.link.as_ref().map_or(String::new(), |l| {
+        format!(", the plant's end of flight '{}' across hosts (its controller on the other)", l.flight)
+    });
+    let _ = writeln!(t, "closed-loop flight ({mode}) in domain '{prefix}'{across}");
     let _ = writeln!(
         t,
         "simulated      {:.2} s in {:.2} s of stepping ({:.1}x real time); {wall:.1} s in all",
@@ -351,6 +709,12 @@ fn report(
     );
     match &latest {
         Some((generation, c)) => controller_lines(&mut t, c, *generation, &args.out),
+        None if args.link.is_some() => {
+            let _ = writeln!(
+                t,
+                "law            flown by the controller on the other host (its summary and tracking are there)"
+            );
+        }
         None => {
             let _ = writeln!(
                 t,
@@ -425,6 +789,10 @@ fn report(
     );
     let rejected: Vec<String> = plant.rejected.iter().map(|(k, n)| format!("{k} {n}")).collect();
     let _ = writeln!(t, "rejected       {}", rejected.join(", "));
+    let gateway = match &args.link {
+        Some(_) => gateway_line(&mut t, &args.out)?,
+        None => None,
+    };
     let bridge_summary = args.out.join("bridge_summary.json");
     let bridge: Option<BridgeSummary> = if args.bridge.is_some() && bridge_summary.is_file() {
         Some(read_summary(&bridge_summary)?)
@@ -461,8 +829,9 @@ fn report(
         })
     });
     let combined = serde_json::json!({
-        "mode": mode, "prefix": prefix, "plant": plant, "controller": latest.as_ref().map(|(_, c)| c),
-        "bridge": bridge, "host_floor": host_floor, "supervision": supervision
+        "mode": mode, "prefix": prefix, "flight": args.link.as_ref().map(|l| &l.flight),
+        "plant": plant, "controller": latest.as_ref().map(|(_, c)| c),
+        "bridge": bridge, "gateway": gateway, "host_floor": host_floor, "supervision": supervision
     });
     gtm_runtime::write_json(&args.out.join("fly_summary.json"), &combined)
         .map_err(|e| CliError::output("gtm fly", e))?;
@@ -536,7 +905,11 @@ fn supervision_json(args: &FlyArgs, seen: &Supervision, plant: Option<&PlantSumm
         "policy": args.policy.restart.name(),
         "max_restarts": args.policy.max_restarts,
         "hang_grace_s": args.policy.hang_grace.as_secs_f64(),
-        "restarts": {"controller": seen.generations.0.saturating_sub(1), "bridge": seen.generations.1.saturating_sub(1)},
+        "restarts": {
+            "controller": seen.generations.controller.saturating_sub(1),
+            "bridge": seen.generations.bridge.saturating_sub(1),
+            "gateway": seen.generations.gateway.saturating_sub(1),
+        },
         "episodes": episodes,
         "handovers": handovers,
         "ended_in_failsafe": plant.map(|p| p.ended_in_failsafe),
@@ -618,7 +991,7 @@ fn write_crash_summary(
 ) -> Result<String, CliError> {
     // What the processes left, as far as it reads: the plant's summary is usually missing.
     let plant: Option<PlantSummary> = read_summary(&args.out.join("plant_summary.json")).ok();
-    let latest = latest_controller(&args.out, seen.generations.0).ok().flatten();
+    let latest = latest_controller(&args.out, seen.generations.controller).ok().flatten();
     let bridge: Option<BridgeSummary> = read_summary(&args.out.join("bridge_summary.json")).ok();
     let combined = serde_json::json!({
         "mode": mode, "prefix": prefix, "plant": plant,

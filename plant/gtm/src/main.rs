@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use gtm::compare::{run_compare, CompareArgs};
 use gtm::flight::FlightArgs;
 use gtm::flutter::{run_flutter, FlutterArgs, Sweep, Wing};
-use gtm::fly::{run_fly, FlyArgs, FLOWN_IN_FAILSAFE};
+use gtm::fly::{run_fly, End, FlyArgs, Link, FLOWN_IN_FAILSAFE};
 use gtm::linearize::{run_linearize, LinearizeArgs, DEFAULT_STEP};
 use gtm::modes::{run_modes, ModesArgs};
 use gtm::report::run_report;
@@ -27,6 +27,63 @@ use schemas::config::Law;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// A flight across hosts, one `gtm fly` on each (docs/runtime.md §12).
+#[derive(Args, Debug, Clone)]
+#[group(skip)]
+struct LinkArgs {
+    /// Fly the plant (and the bridge) here for a controller on another host, through a
+    /// gtm-gateway listening on --listen; that host runs `gtm fly --remote-plant`.
+    #[arg(long, group = "across")]
+    remote_controller: bool,
+    /// Fly the controller here against the plant of another host (which runs `gtm fly
+    /// --remote-controller`), through a gtm-gateway connecting to --connect.
+    #[arg(long, group = "across", conflicts_with_all = ["lockstep", "gcs", "no_bridge"])]
+    remote_plant: bool,
+    /// With --remote-controller: an endpoint to listen on (repeatable; tcp/127.0.0.1:7447 when
+    /// absent, loopback only; tcp/0.0.0.0:7447 listens on every interface).
+    #[arg(long, value_name = "ENDPOINT", requires = "remote_controller")]
+    listen: Vec<String>,
+    /// With --remote-plant: the plant's host's endpoint (repeatable; tcp/127.0.0.1:7447 when
+    /// absent).
+    #[arg(long, value_name = "ENDPOINT", requires = "remote_plant")]
+    connect: Vec<String>,
+    /// The flight's name on the link: both hosts give the same.
+    #[arg(long, default_value = "gtm", requires = "across")]
+    flight: String,
+    /// gtm-gateway's configuration file (TLS, user and password, services; docs/formats.md).
+    #[arg(long, value_name = "FILE.toml", requires = "across")]
+    gateway_config: Option<PathBuf>,
+    /// Seconds one host waits for the other: the plant for its first command, the
+    /// controller's host for the plant's (and the plant's silence it bears in flight).
+    #[arg(long, default_value_t = 120.0, value_name = "SECONDS", requires = "across")]
+    link_wait: f64,
+}
+
+impl LinkArgs {
+    /// This host's end of the link, checked; `None` for a flight on this host alone.
+    fn link(self) -> Result<Option<Link>, gtm::CliError> {
+        let wrong = |name, reason: &str| Err(gtm::CliError::Argument { name, reason: reason.into() });
+        let end = match (self.remote_controller, self.remote_plant) {
+            (true, _) if !self.connect.is_empty() => {
+                return wrong(
+                    "--connect",
+                    "the controller's host connects (--remote-plant); this one listens (--listen)",
+                )
+            }
+            (_, true) if !self.listen.is_empty() => {
+                return wrong(
+                    "--listen",
+                    "the plant's host listens (--remote-controller); this one connects (--connect)",
+                )
+            }
+            (true, _) => End::Plant { listen: self.listen },
+            (_, true) => End::Controller { connect: self.connect },
+            _ => return Ok(None),
+        };
+        Link::new(end, self.flight, self.gateway_config, self.link_wait).map(Some)
+    }
 }
 
 /// The data set and the model order.
@@ -200,6 +257,8 @@ enum Command {
         /// is killed and the restart policy applies.
         #[arg(long, default_value_t = 0.5, value_name = "SECONDS")]
         hang_grace: f64,
+        #[command(flatten)]
+        across: LinkArgs,
     },
     /// Pack the plant as an FMI 2.0 co-simulation FMU (modelDescription.xml, the gtm_fmu
     /// shared library, the notional GTM data set).
@@ -371,10 +430,12 @@ fn main() -> ExitCode {
             controller_restart,
             max_restarts,
             hang_grace,
+            across,
         } => {
-            let bridge = (!no_bridge).then_some(gcs);
+            let bridge = (!no_bridge && !across.remote_plant).then_some(gcs);
             Policy::new(controller_restart, max_restarts, hang_grace)
-                .and_then(|policy| {
+                .and_then(|policy| Ok((policy, across.link()?)))
+                .and_then(|(policy, link)| {
                     run_fly(&FlyArgs {
                         scenario,
                         n,
@@ -386,6 +447,7 @@ fn main() -> ExitCode {
                         law,
                         bridge,
                         policy,
+                        link,
                     })
                 })
                 .map(|flown| {

@@ -19,6 +19,11 @@
 //! - The first controller failing before the plant has flown a step is a setup error (the
 //!   scenario, the law's design): every child is stopped and the flight fails; a restart
 //!   would only repeat it.
+//! - Across hosts (docs/runtime.md §12) a `gtm-gateway` is supervised like the bridge. On the
+//!   plant's host it is stopped shortly after the plant, once the last state has crossed; on
+//!   the controller's host ([`Supervisor::plant_elsewhere`]) the plant's status arrives through
+//!   it, the flight ends when that status says FINISHED (the gateway is stopped once the
+//!   controllers have seen it), and a plant silent for too long is a lost flight.
 
 use std::path::PathBuf;
 use std::process::{Child, Command as Process, ExitStatus};
@@ -134,6 +139,8 @@ pub enum Role {
     Bridge,
     /// `gtm-plant`.
     Plant,
+    /// `gtm-gateway`.
+    Gateway,
 }
 
 impl Role {
@@ -143,6 +150,7 @@ impl Role {
             Self::Controller => "gtm-controller",
             Self::Bridge => "gtm-bridge",
             Self::Plant => "gtm-plant",
+            Self::Gateway => "gtm-gateway",
         }
     }
 }
@@ -168,6 +176,8 @@ struct Member {
     gave_up: bool,
     /// The last generation's exit, once it is not restarted.
     exit: Option<ExitStatus>,
+    /// SIGTERM was sent to the running generation at the flight's end.
+    stopped: bool,
 }
 
 /// A restart that answered an episode.
@@ -217,6 +227,17 @@ pub struct Handover {
     pub holder: Option<(u32, u32)>,
 }
 
+/// The last generation of each process the supervisor ran (0: not run).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Generations {
+    /// Of `gtm-controller`.
+    pub controller: u32,
+    /// Of `gtm-bridge`.
+    pub bridge: u32,
+    /// Of `gtm-gateway`.
+    pub gateway: u32,
+}
+
 /// What the supervision saw.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Supervision {
@@ -226,10 +247,16 @@ pub struct Supervision {
     pub handovers: Vec<Handover>,
     /// The plant's exit (None if it could not be reaped).
     pub plant_exit: Option<ExitStatus>,
-    /// The last generation of each role: (controller, bridge).
-    pub generations: (u32, u32),
+    /// The last generation of each role.
+    pub generations: Generations,
     /// The last exit of the bridge's last generation, when it failed and was not restarted.
     pub bridge_failed: Option<ExitStatus>,
+    /// The same of the gateway.
+    pub gateway_failed: Option<ExitStatus>,
+    /// The plant on another host went silent for good (why, in words).
+    pub plant_lost: Option<String>,
+    /// The plant's last status.
+    pub last_status: Option<PlantStatus>,
     /// Simulated time at the plant's last status, s.
     pub last_sim_time_s: f64,
     /// The first controller failed before the plant flew a step: the flight is stopped.
@@ -250,7 +277,17 @@ pub struct Supervisor {
     seen: Supervision,
     /// The flight's progress while [`Supervisor::run`] watches it.
     progress: Option<gtm_runtime::Progress>,
+    /// The plant flies on another host: its silence this long ends the flight.
+    remote_silence: Option<Duration>,
+    /// When the plant's last status arrived.
+    heard: Instant,
+    /// Since when, at the end, no plant or controller runs here.
+    quiet_since: Option<Instant>,
 }
+
+/// How long after the plant's end the gateway on its host stays, so that the last state and
+/// status reach the other host.
+const GATEWAY_LINGER: Duration = Duration::from_millis(500);
 
 /// Why a process ended, in words: "exit code 3", "signal 9 (SIGKILL)".
 pub fn describe(status: &ExitStatus) -> String {
@@ -324,49 +361,84 @@ impl Supervisor {
             left: Vec::new(),
             seen: Supervision::default(),
             progress: None,
+            remote_silence: None,
+            heard: Instant::now(),
+            quiet_since: None,
         };
         for (role, recipe) in processes {
-            let child = spawn(role, &recipe, 1)?;
-            supervisor.members.push(Member {
-                role,
-                recipe,
-                child: Some(child),
-                generation: 1,
-                started: Instant::now(),
-                claimed: false,
-                restart_at: None,
-                killed_in: None,
-                gave_up: false,
-                exit: None,
-            });
+            supervisor.add(role, recipe)?;
         }
         Ok(supervisor)
     }
 
+    /// Starts one more process, supervised from now on.
+    pub fn add(&mut self, role: Role, recipe: Recipe) -> Result<(), CliError> {
+        let child = spawn(role, &recipe, 1)?;
+        self.members.push(Member {
+            role,
+            recipe,
+            child: Some(child),
+            generation: 1,
+            started: Instant::now(),
+            claimed: false,
+            restart_at: None,
+            killed_in: None,
+            gave_up: false,
+            exit: None,
+            stopped: false,
+        });
+        Ok(())
+    }
+
+    /// Before [`Self::run`]: reaps what ended and starts the restarts that are due. Returns
+    /// why the flight cannot start when a first generation failed at start-up.
+    pub fn tend(&mut self) -> Result<Option<String>, CliError> {
+        self.reap()?;
+        self.restart_due();
+        Ok(self.seen.startup_failure.clone())
+    }
+
+    /// The plant flies on another host, its status coming through the gateway: the flight
+    /// ends when the status says FINISHED, or as lost when no status came for `silence`
+    /// (from the start, or since the last one).
+    pub fn plant_elsewhere(mut self, silence: Duration) -> Self {
+        self.remote_silence = Some(silence);
+        self
+    }
+
     /// Supervises until every process has ended, refreshing the reference publisher (a late
-    /// subscriber gets the profile from the history) and printing progress from the plant's
-    /// status. Errors only when a process cannot be waited for (what runs is then killed).
+    /// subscriber gets the profile from the history; none on the controller's host of a
+    /// flight across hosts) and printing progress from the plant's status. Errors only when a
+    /// process cannot be waited for (what runs is then killed).
     pub fn run(
         mut self,
-        reference: &services::Sender<ReferenceProfile>,
+        reference: Option<&services::Sender<ReferenceProfile>>,
         status: &services::Receiver<PlantStatus>,
         duration_s: f64,
     ) -> Result<Supervision, CliError> {
         self.progress = Some(gtm_runtime::Progress::new("gtm fly", duration_s, "s"));
+        self.heard = Instant::now();
         let mut stopping: Option<Instant> = None;
         loop {
-            reference.refresh();
+            if let Some(r) = reference {
+                r.refresh();
+            }
             status.refresh();
             while let Ok(Some(s)) = status.try_receive() {
                 if let Some(p) = &mut self.progress {
                     p.set(s.header.sim_time_s);
                 }
+                self.heard = Instant::now();
                 self.observe(s);
             }
             self.reap()?;
-            let plant_over = self.member(Role::Plant).is_none_or(|m| m.child.is_none());
+            let plant_over = !self.plant_flying();
             if self.seen.startup_failure.is_some() && stopping.is_none() {
                 stopping = Some(Instant::now());
+            }
+            if stopping.is_none() && self.plant_silent() {
+                stopping = Some(Instant::now());
+                self.stop_all(false);
             }
             if (plant_over || services::termination_requested()) && stopping.is_none() {
                 stopping = Some(Instant::now());
@@ -375,6 +447,9 @@ impl Supervisor {
             if stopping.is_none() {
                 self.watch_failsafe();
                 self.restart_due();
+            }
+            if stopping.is_some() {
+                self.stop_gateway();
             }
             if stopping.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
                 for m in &self.members {
@@ -392,11 +467,68 @@ impl Supervisor {
             p.finish();
         }
         let generation = |role| self.member(role).map_or(0, |m| m.generation);
-        self.seen.generations = (generation(Role::Controller), generation(Role::Bridge));
+        self.seen.generations = Generations {
+            controller: generation(Role::Controller),
+            bridge: generation(Role::Bridge),
+            gateway: generation(Role::Gateway),
+        };
         self.seen.plant_exit = self.member(Role::Plant).and_then(|m| m.exit);
-        self.seen.bridge_failed = self.member(Role::Bridge).and_then(|m| m.exit).filter(|e| !e.success());
+        let failed = |role| self.member(role).and_then(|m| m.exit).filter(|e| !e.success());
+        (self.seen.bridge_failed, self.seen.gateway_failed) = (failed(Role::Bridge), failed(Role::Gateway));
         self.seen.last_sim_time_s = self.sim_time();
+        self.seen.last_status = self.status;
         Ok(std::mem::take(&mut self.seen))
+    }
+
+    /// The flight goes on: the plant process runs, or, on another host, its status has not
+    /// said FINISHED.
+    fn plant_flying(&self) -> bool {
+        match self.member(Role::Plant) {
+            Some(m) => m.child.is_some(),
+            None => self.status.is_none_or(|s| s.flags & plant_flags::FINISHED == 0),
+        }
+    }
+
+    /// The plant on another host has been silent for longer than allowed: the flight is lost
+    /// (recorded as such).
+    fn plant_silent(&mut self) -> bool {
+        let Some(silence) = self.remote_silence else { return false };
+        if !self.plant_flying() || self.heard.elapsed() < silence {
+            return false;
+        }
+        let why = match self.status {
+            None => format!("no status of the plant's host arrived within {:.0} s", silence.as_secs_f64()),
+            Some(s) => format!(
+                "the plant's host has been silent for {:.0} s, since t = {:.2} s",
+                silence.as_secs_f64(),
+                s.header.sim_time_s
+            ),
+        };
+        note(&self.progress, &format!("gtm fly: {why}; stopping"));
+        self.seen.plant_lost = Some(why);
+        true
+    }
+
+    /// At the end: the gateway goes [`GATEWAY_LINGER`] after the last plant or controller
+    /// here has ended, so that what they published last (the plant's FINISHED) has crossed.
+    fn stop_gateway(&mut self) {
+        let busy = self
+            .members
+            .iter()
+            .any(|m| matches!(m.role, Role::Controller | Role::Plant) && m.child.is_some());
+        if busy {
+            self.quiet_since = None;
+            return;
+        }
+        if self.quiet_since.get_or_insert_with(Instant::now).elapsed() < GATEWAY_LINGER {
+            return;
+        }
+        for m in &mut self.members {
+            if let (Role::Gateway, Some(c), false) = (m.role, &m.child, m.stopped) {
+                signal(c, libc::SIGTERM);
+                m.stopped = true;
+            }
+        }
     }
 
     /// Records an episode of `role`'s `generation` (process `pid`, 0 for none) now: at this
@@ -455,7 +587,7 @@ impl Supervisor {
 
     /// Reaps the processes that ended and judges each end.
     fn reap(&mut self) -> Result<(), CliError> {
-        let plant_running = self.member(Role::Plant).is_some_and(|m| m.child.is_some());
+        let plant_running = self.plant_flying();
         let (wall, sim) = (self.wall(), self.sim_time());
         for k in 0..self.members.len() {
             let m = &mut self.members[k];
@@ -466,7 +598,8 @@ impl Supervisor {
             let pid = child.id();
             m.child = None;
             m.exit = Some(exit);
-            if m.role == Role::Plant || !plant_running {
+            if m.role == Role::Plant || !plant_running || m.stopped {
+                // The plant's end is the flight's; a process stopped at the end is no failure.
                 continue;
             }
             if m.role == Role::Controller && exit.success() && m.killed_in.is_none() {
@@ -475,9 +608,10 @@ impl Supervisor {
                 self.left.push(Handover { pid, wall_s: wall, sim_time_s: sim, holder: None });
                 continue;
             }
-            if m.role == Role::Controller && m.generation == 1 && self.status.is_none() {
-                // The flight never started: a setup error (the scenario, the design), which
-                // a restart would only repeat.
+            let first = matches!(m.role, Role::Controller | Role::Gateway) && m.generation == 1;
+            if first && self.status.is_none() {
+                // The flight never started: a setup error (the scenario, the design, the
+                // gateway's configuration or endpoint), which a restart would only repeat.
                 let why = format!(
                     "{} {pid} ended with {} before the flight started",
                     m.role.name(),
@@ -518,7 +652,11 @@ impl Supervisor {
                 RestartPolicy::Never => "restart policy never".to_string(),
                 _ => format!("restart limit reached ({limit})"),
             };
-            let going_on = if m.role == Role::Controller { "in FAILSAFE" } else { "without telemetry" };
+            let going_on = match m.role {
+                Role::Controller => "in FAILSAFE",
+                Role::Gateway => "without the link to the other host",
+                _ => "without telemetry",
+            };
             note(
                 &self.progress,
                 &format!("gtm fly: {} not restarted ({why}); the flight goes on {going_on}", m.role.name()),
@@ -612,7 +750,7 @@ impl Supervisor {
 
     /// The end: after the plant (`plant_over`), the bridge is stopped and pending restarts
     /// dropped (a controller ends by itself on the plant's last state); on SIGINT/SIGTERM,
-    /// every process is stopped.
+    /// every process is stopped. The gateway is stopped last, by [`Self::stop_gateway`].
     fn stop_all(&mut self, plant_over: bool) {
         let failed = self.member(Role::Plant).and_then(|m| m.exit).filter(|e| !e.success());
         let plant_failed = failed.is_some();
@@ -623,9 +761,10 @@ impl Supervisor {
         for m in &mut self.members {
             m.restart_at = None;
             m.gave_up = true;
-            let stop = !plant_over || plant_failed || m.role == Role::Bridge;
+            let stop = (!plant_over || plant_failed || m.role == Role::Bridge) && m.role != Role::Gateway;
             if let (Some(c), true) = (&m.child, stop) {
                 signal(c, libc::SIGTERM);
+                m.stopped = true;
             }
         }
     }

@@ -133,6 +133,9 @@ pub struct PlantRun<'a> {
     pub verbose: bool,
     /// Write the log here as the flight goes (docs/formats.md); none when `None`.
     pub log: Option<&'a Path>,
+    /// How long to wait for the first command, instead of `[plant] lockstep_timeout_s` (a
+    /// controller on another host, started by hand, may take longer to come).
+    pub first_command_wait: Option<Duration>,
 }
 
 /// The real-time schedule of a flight, ns (docs/runtime.md §3).
@@ -189,6 +192,8 @@ struct Plant<'a> {
     timing: Timing,
     /// How the main thread polls before a state's deadline and for its answer (real time).
     poller: schemas::timing::Poller,
+    /// The wait for the first command.
+    first_command_wait: Duration,
 }
 
 /// Runs the plant in its own node of domain `prefix` until the scenario's end or SIGINT/SIGTERM.
@@ -227,6 +232,9 @@ pub fn run(run: &PlantRun) -> Result<PlantReport, PlantError> {
         sending: Duration::ZERO,
         timing: Timing::of(&runtime, 1.0 / p.scenario.integrator.coupling_rate_hz),
         poller: schemas::timing::Poller::spinning(),
+        first_command_wait: run
+            .first_command_wait
+            .unwrap_or(Duration::from_secs_f64(runtime.lockstep_timeout_s)),
     };
     plant.fly(run)
 }
@@ -429,11 +437,14 @@ impl Plant<'_> {
     /// poll, then on the command event, re-announcing the state every 20 ms for late
     /// subscribers) or the lockstep timeout. In FAILSAFE (a step went unanswered for the whole
     /// timeout: the controller is gone) it waits one period per step only, so that a flight
-    /// without a controller goes on at real-time pace until one claims authority.
+    /// without a controller goes on at real-time pace until one claims authority. Before the
+    /// first command it waits [`PlantRun::first_command_wait`].
     fn obtain_lockstep(&mut self) -> Result<Option<Command>, PlantError> {
         let start = monotonic_ns();
         let wait = if self.failsafe {
             Duration::from_nanos(self.timing.period_ns)
+        } else if self.latest.is_none() {
+            self.first_command_wait
         } else {
             Duration::from_secs_f64(self.runtime.lockstep_timeout_s)
         };

@@ -32,6 +32,10 @@ pub struct PlantArgs {
     /// priority (1–99; needs root or CAP_SYS_NICE, goes on at normal priority otherwise).
     #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
     pub rt_priority: Option<i32>,
+    /// Wait this long for the first command, s (0 to 86400; the scenario's
+    /// `[plant] lockstep_timeout_s` when absent): a controller on another host may come late.
+    #[arg(long, value_name = "SECONDS")]
+    pub first_command_wait: Option<f64>,
 }
 
 /// Parses the arguments, runs the plant and reports.
@@ -49,6 +53,13 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
         }
         None => scenario.duration_s,
     };
+    let first_command_wait = match args.first_command_wait {
+        Some(w) if w.is_finite() && (0.0..=86_400.0).contains(&w) => {
+            Some(std::time::Duration::from_secs_f64(w))
+        }
+        Some(w) => return Err(PlantError::Output(format!("--first-command-wait {w}: must be 0 to 86400 s"))),
+        None => None,
+    };
     let prepared = sim::prepare(scenario, &source, &base)?;
     gtm_runtime::request_priority("gtm-plant", args.rt_priority);
     if let Some(out) = &args.common.out {
@@ -62,6 +73,7 @@ fn run(args: &PlantArgs) -> Result<(), PlantError> {
         duration_s,
         verbose: !args.common.quiet,
         log: log.as_deref(),
+        first_command_wait,
     })?;
     if !args.common.quiet {
         process::print_summary(&report, args.mode);
