@@ -158,7 +158,12 @@ fn real_time_at_one_kilohertz_keeps_every_state_on_its_deadline() {
 fn answers_after_the_window_are_counted_late_and_the_plant_keeps_its_schedule() {
     let _one_at_a_time = exclusive();
     let text = doublet_scenario(3.0) + "[controller]\nanswer_delay_s = 0.0007\n";
+    let beside = std::thread::spawn(|| {
+        std::thread::sleep(Duration::from_millis(500));
+        bare_loop(3_000)
+    });
     let f = fly_holding_the_lock("late_answers", &text, "realtime");
+    let machine = beside.join().expect("the sleep loop");
     let steps = number(&f.plant, &["steps"]);
     assert_eq!(steps, 3000.0);
     let late = number(&f.plant, &["late_commands"]);
@@ -179,7 +184,12 @@ fn answers_after_the_window_are_counted_late_and_the_plant_keeps_its_schedule() 
     assert!(number(&f.plant, &["round_trip_us", "p50"]) >= 700.0, "the delay was not applied");
     // On its deadline: the late answers do not delay the states.
     assert!(lateness < 100.0, "publish lateness p50 {lateness} µs");
-    assert!(number(&f.plant, &["overruns"]) < 0.05 * steps);
+    // Steps that overran their period, against what the host allowed a bare sleep loop beside
+    // the flight (a loaded host misses in both).
+    let (overruns, floor) = (number(&f.plant, &["overruns"]), machine.miss_ratio());
+    let bound = 0.05 + 4.0 * floor;
+    println!("{overruns} of {steps} steps overran (bound {bound:.4} of them; the bare loop beside missed {floor:.4})");
+    assert!(overruns < bound * steps, "{overruns} of {steps} steps overran, bound {bound:.4}");
 }
 
 #[test]

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use schemas::services;
 use schemas::wire::{Command, PlantState, SampleHeader};
-use system_tests::{exclusive, json, number, prefix, scenario, scratch_dir, Proc};
+use system_tests::{exclusive, json, number, prefix, scenario, scratch_dir, Proc, ELEVATOR_DOUBLET};
 
 /// Simulated duration, s.
 const DURATION_S: f64 = 12.0;
@@ -58,13 +58,7 @@ thrust_n = [{}, {}]
 aileron_rad = [{}, {}]
 elevator_rad = [{}, {}]
 rudder_rad = [{}, {}]
-[[input]]
-control = "elevator"
-shape = "doublet"
-start_s = 0.5
-duration_s = 1.0
-amplitude = 0.008726646
-"#,
+{ELEVATOR_DOUBLET}"#,
         LIMITS[0][0],
         LIMITS[0][1],
         LIMITS[1][0],

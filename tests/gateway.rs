@@ -62,7 +62,7 @@ impl Hosts {
     }
 
     /// The controller in domain B and the plant in domain A on scenario `path`.
-    fn fly(&self, path: &Path, mode: &str, extra_plant: &[&str]) -> (Proc, Proc) {
+    fn fly(&self, path: &Path, mode: &str) -> (Proc, Proc) {
         let (s, d) = (path.to_str().unwrap(), self.dir.to_str().unwrap());
         let controller = Proc::spawn(
             "gtm-controller",
@@ -80,13 +80,23 @@ impl Hosts {
         );
         let plant = Proc::spawn(
             "gtm-plant",
-            &[
-                &["--scenario", s, "--prefix", &self.plant_domain, "--out", d, "--quiet", "--mode", mode][..],
-                extra_plant,
-            ]
-            .concat(),
+            &["--scenario", s, "--prefix", &self.plant_domain, "--out", d, "--quiet", "--mode", mode],
         );
         (controller, plant)
+    }
+
+    /// Both gateways, then the controller in B and the plant in A on `path` in `mode`, to the
+    /// flight's end; every process exits 0. Returns the gateways' summaries (A's, B's).
+    fn fly_through_gateways(&self, path: &Path, mode: &str) -> (serde_json::Value, serde_json::Value) {
+        let (out_a, out_b) = (self.dir.join("gateway_a"), self.dir.join("gateway_b"));
+        let gateway_a = self.plant_gateway(&out_a);
+        let gateway_b = self.remote_gateway(&out_b);
+        let (controller, plant) = self.fly(path, mode);
+        let (status, stderr) = plant.finish(Duration::from_secs(300));
+        assert!(status.success(), "gtm-plant: {status}: {stderr}");
+        let (status, stderr) = controller.finish(Duration::from_secs(20));
+        assert!(status.success(), "gtm-controller: {status}: {stderr}");
+        (stop_gateway(gateway_a, &out_a), stop_gateway(gateway_b, &out_b))
     }
 }
 
@@ -126,15 +136,7 @@ fn a_controller_across_the_link_flies_the_plant_in_lockstep_bit_identically() {
     let reference = fly_in_one_domain("gw_one_domain", &text);
     let hosts = Hosts::new("gw_lockstep");
     let path = scenario(&hosts.dir, "scenario.toml", &text);
-    let (out_a, out_b) = (hosts.dir.join("gateway_a"), hosts.dir.join("gateway_b"));
-    let gateway_a = hosts.plant_gateway(&out_a);
-    let gateway_b = hosts.remote_gateway(&out_b);
-    let (controller, plant) = hosts.fly(&path, "lockstep", &[]);
-    let (status, stderr) = plant.finish(Duration::from_secs(300));
-    assert!(status.success(), "gtm-plant: {status}: {stderr}");
-    let (status, stderr) = controller.finish(Duration::from_secs(20));
-    assert!(status.success(), "gtm-controller: {status}: {stderr}");
-    let (a, b) = (stop_gateway(gateway_a, &out_a), stop_gateway(gateway_b, &out_b));
+    let (a, b) = hosts.fly_through_gateways(&path, "lockstep");
     println!("gateway A: {a}\ngateway B: {b}");
     let plant_summary = json(&hosts.dir.join("plant_summary.json"));
     assert_eq!(number(&plant_summary, &["steps"]), 10_000.0);
@@ -159,15 +161,7 @@ fn real_time_at_one_kilohertz_through_the_gateways_answers_every_state_or_counts
     let _one_at_a_time = exclusive();
     let hosts = Hosts::new("gw_realtime");
     let path = scenario(&hosts.dir, "scenario.toml", &doublet_scenario(10.0));
-    let (out_a, out_b) = (hosts.dir.join("gateway_a"), hosts.dir.join("gateway_b"));
-    let gateway_a = hosts.plant_gateway(&out_a);
-    let gateway_b = hosts.remote_gateway(&out_b);
-    let (controller, plant) = hosts.fly(&path, "realtime", &[]);
-    let (status, stderr) = plant.finish(Duration::from_secs(120));
-    assert!(status.success(), "gtm-plant: {status}: {stderr}");
-    let (status, stderr) = controller.finish(Duration::from_secs(20));
-    assert!(status.success(), "gtm-controller: {status}: {stderr}");
-    let (a, b) = (stop_gateway(gateway_a, &out_a), stop_gateway(gateway_b, &out_b));
+    let (a, b) = hosts.fly_through_gateways(&path, "realtime");
     let p = json(&hosts.dir.join("plant_summary.json"));
     let steps = number(&p, &["steps"]);
     let (applied, late, missing) = (
@@ -217,7 +211,7 @@ fn a_killed_gateway_is_failsafe_for_the_plant_and_a_restarted_one_gives_the_cont
     let (out_a, out_b) = (hosts.dir.join("gateway_a"), hosts.dir.join("gateway_b"));
     let gateway_a = hosts.plant_gateway(&out_a);
     let gateway_b = hosts.remote_gateway(&out_b);
-    let (controller, plant) = hosts.fly(&path, "realtime", &[]);
+    let (controller, plant) = hosts.fly(&path, "realtime");
     let watch = Watch::new(&hosts.plant_domain, "gw-kill-watch");
     let before = watch.until(3.0);
     assert_eq!(before.flags & plant_flags::FAILSAFE, 0, "FAILSAFE before the kill");

@@ -30,7 +30,7 @@ use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use system_tests::{bin, exclusive, json, number, prefix, scenario, scratch_dir};
+use system_tests::{bin, exclusive, json, number, prefix, scenario, scratch_dir, ELEVATOR_DOUBLET};
 
 /// A trimmed flight of the model of order `n` with a 0.5° elevator doublet; the log at 1 Hz to
 /// keep it small.
@@ -42,13 +42,7 @@ duration_s = {duration}
 n = {n}
 [output]
 log_rate_hz = 1.0
-[[input]]
-control = "elevator"
-shape = "doublet"
-start_s = 0.5
-duration_s = 1.0
-amplitude = 0.008726646
-"#
+{ELEVATOR_DOUBLET}"#
     )
 }
 

@@ -59,15 +59,19 @@ n = 5
 log_rate_hz = 100.0
 [plant]
 lockstep_timeout_s = 30.0
-[[input]]
+{ELEVATOR_DOUBLET}"#
+    )
+}
+
+/// The 0.5° elevator doublet from 0.5 s to 1.5 s that the closed-loop scenarios fly (a
+/// scenario's last table).
+pub const ELEVATOR_DOUBLET: &str = r#"[[input]]
 control = "elevator"
 shape = "doublet"
 start_s = 0.5
 duration_s = 1.0
 amplitude = 0.008726646
-"#
-    )
-}
+"#;
 
 /// A child process, killed and reaped when dropped.
 pub struct Proc {

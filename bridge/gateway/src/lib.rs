@@ -31,6 +31,7 @@ mod link;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -197,16 +198,111 @@ pub fn run(args: &GatewayArgs) -> Result<(), GatewayError> {
             if removed > 0 { format!("; removed {removed} dead node(s)") } else { String::new() }
         );
     }
-    let wake = Arc::new(EventFd::new().map_err(GatewayError::Setup)?);
-    let (tx, rx) = crossbeam_channel::bounded::<Inbound>(INBOUND_QUEUE);
-    let refused_queue = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let (inbox, rx) = Inbox::new()?;
     let prefix = format!("gtm/{}", config.flight);
     let schema = link::schema_table(&links);
-    let _subscriber = session
+    let declared = declare(&session, &config, &links, &prefix, &schema, &inbox)?;
+    let watcher = std::thread::Builder::new()
+        .name("gtm-gateway-peers".into())
+        .spawn({
+            let (session, inbox) = (session.clone(), inbox.clone());
+            move || watch_peers(&session, &prefix, &schema, &inbox)
+        })
+        .map_err(|e| GatewayError::Setup(format!("peer watcher thread: {e}")))?;
+    let started = Instant::now();
+    let mut summary = GatewaySummary {
+        side: config.side.name(),
+        flight: config.flight.clone(),
+        zenoh_id: zid,
+        listen: config.listen.clone(),
+        connect: config.connect.clone(),
+        peers: Vec::new(),
+        services: links
+            .iter()
+            .map(|l| (l.service(), ServiceCounts { direction: l.direction(), ..Default::default() }))
+            .collect(),
+        refused: ["schema", "size", "unknown_key", "queue_full"].into_iter().map(|r| (r, 0)).collect(),
+        wall_time_s: 0.0,
+    };
+    let mut descriptors: Vec<i32> = vec![inbox.wake.descriptor()];
+    descriptors.extend(links.iter().filter(|l| l.direction().exports()).filter_map(|l| l.wake_descriptor()));
+    let result = forward_loop(
+        &mut links,
+        &declared.publishers,
+        &config,
+        &rx,
+        &inbox.wake,
+        &descriptors,
+        &mut summary,
+        args.quiet,
+    );
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    *summary.refused.entry("queue_full").or_default() += inbox.refused.load(Ordering::Relaxed);
+    drop(declared);
+    let _ = session.close().wait();
+    let _ = watcher.join();
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).map_err(|e| GatewayError::Setup(format!("{}: {e}", out.display())))?;
+        gtm_runtime::write_json(&out.join("gateway_summary.json"), &summary).map_err(GatewayError::Setup)?;
+    }
+    if !args.quiet {
+        eprintln!("gtm-gateway: stopped; {}", serde_json::to_string(&summary.services).unwrap_or_default());
+    }
+    result
+}
+
+/// How Zenoh's threads hand messages to the iceoryx2 thread: a bounded queue, the eventfd
+/// that wakes that thread, and the count of messages dropped because the queue was full.
+#[derive(Clone)]
+struct Inbox {
+    tx: Sender<Inbound>,
+    wake: Arc<EventFd>,
+    refused: Arc<AtomicU64>,
+}
+
+impl Inbox {
+    fn new() -> Result<(Self, Receiver<Inbound>), GatewayError> {
+        let wake = Arc::new(EventFd::new().map_err(GatewayError::Setup)?);
+        let (tx, rx) = crossbeam_channel::bounded::<Inbound>(INBOUND_QUEUE);
+        Ok((Self { tx, wake, refused: Arc::new(AtomicU64::new(0)) }, rx))
+    }
+
+    /// Hands a message to the iceoryx2 thread and wakes it; a full queue drops and counts it.
+    fn forward(&self, message: Inbound) {
+        match self.tx.try_send(message) {
+            Ok(()) => self.wake.signal(),
+            Err(TrySendError::Full(_)) => {
+                self.refused.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(TrySendError::Disconnected(_)) => {}
+        }
+    }
+}
+
+/// What the gateway declared on its Zenoh session; undeclared when dropped.
+struct Declared {
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+    _schema_queryable: zenoh::query::Queryable<()>,
+    /// One per link, in their order: the publisher of a service that goes out.
+    publishers: Vec<Option<zenoh::pubsub::Publisher<'static>>>,
+}
+
+/// Declares on the session the subscriber to the flight's keys (samples from peers go to the
+/// inbox), the queryable that answers with our schema table, and a publisher per service that
+/// goes out.
+fn declare(
+    session: &zenoh::Session,
+    config: &GatewayConfig,
+    links: &[Box<dyn Crossing>],
+    prefix: &str,
+    schema: &str,
+    inbox: &Inbox,
+) -> Result<Declared, GatewayError> {
+    let subscriber = session
         .declare_subscriber(format!("{prefix}/**"))
         .allowed_origin(Locality::Remote)
         .callback({
-            let (tx, wake, refused_queue) = (tx.clone(), wake.clone(), refused_queue.clone());
+            let inbox = inbox.clone();
             move |sample| {
                 let key = sample.key_expr().as_str().to_string();
                 if key.contains("/@") {
@@ -214,25 +310,25 @@ pub fn run(args: &GatewayArgs) -> Result<(), GatewayError> {
                 }
                 let payload = sample.payload().to_bytes().into_owned();
                 let type_name = sample.attachment().map(|a| a.to_bytes().into_owned()).unwrap_or_default();
-                forward(&tx, &wake, &refused_queue, Inbound::Sample { key, payload, type_name });
+                inbox.forward(Inbound::Sample { key, payload, type_name });
             }
         })
         .wait()
         .map_err(zenoh_error("subscriber"))?;
     // Declared after the subscriber: a peer that has our schema table has our subscriber too,
     // so what it sends when it meets us reaches us.
-    let _schema_queryable = session
-        .declare_queryable(format!("{prefix}/@schema/{zid}"))
+    let schema_queryable = session
+        .declare_queryable(format!("{prefix}/@schema/{}", session.zid()))
         .callback({
-            let schema = schema.clone();
+            let schema = schema.to_string();
             move |query| {
                 let _ = query.reply(query.key_expr().clone(), schema.clone()).wait();
             }
         })
         .wait()
         .map_err(zenoh_error("schema queryable"))?;
-    let mut publishers = Vec::new();
-    for l in &links {
+    let mut publishers = Vec::with_capacity(links.len());
+    for l in links {
         let publisher = if l.direction().exports() {
             let key = config.key(l.service());
             let (congestion, priority) = l.qos();
@@ -250,60 +346,7 @@ pub fn run(args: &GatewayArgs) -> Result<(), GatewayError> {
         };
         publishers.push(publisher);
     }
-    let watcher = std::thread::Builder::new()
-        .name("gtm-gateway-peers".into())
-        .spawn({
-            let (session, tx, wake, refused_queue) =
-                (session.clone(), tx.clone(), wake.clone(), refused_queue.clone());
-            let (prefix, schema) = (prefix.clone(), schema.clone());
-            move || watch_peers(&session, &prefix, &schema, &tx, &wake, &refused_queue)
-        })
-        .map_err(|e| GatewayError::Setup(format!("peer watcher thread: {e}")))?;
-    drop(tx);
-    let started = Instant::now();
-    let mut summary = GatewaySummary {
-        side: config.side.name(),
-        flight: config.flight.clone(),
-        zenoh_id: zid,
-        listen: config.listen.clone(),
-        connect: config.connect.clone(),
-        peers: Vec::new(),
-        services: links
-            .iter()
-            .map(|l| (l.service(), ServiceCounts { direction: l.direction(), ..Default::default() }))
-            .collect(),
-        refused: ["schema", "size", "unknown_key", "queue_full"].into_iter().map(|r| (r, 0)).collect(),
-        wall_time_s: 0.0,
-    };
-    let mut descriptors: Vec<i32> = vec![wake.descriptor()];
-    descriptors.extend(links.iter().filter(|l| l.direction().exports()).filter_map(|l| l.wake_descriptor()));
-    let result =
-        forward_loop(&mut links, &publishers, &config, &rx, &wake, &descriptors, &mut summary, args.quiet);
-    summary.wall_time_s = started.elapsed().as_secs_f64();
-    *summary.refused.entry("queue_full").or_default() +=
-        refused_queue.load(std::sync::atomic::Ordering::Relaxed);
-    drop(_subscriber);
-    let _ = session.close().wait();
-    let _ = watcher.join();
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).map_err(|e| GatewayError::Setup(format!("{}: {e}", out.display())))?;
-        gtm_runtime::write_json(&out.join("gateway_summary.json"), &summary).map_err(GatewayError::Setup)?;
-    }
-    if !args.quiet {
-        eprintln!("gtm-gateway: stopped; {}", serde_json::to_string(&summary.services).unwrap_or_default());
-    }
-    result
-}
-
-/// Hands a message to the iceoryx2 thread and wakes it; a full queue drops and counts it.
-fn forward(tx: &Sender<Inbound>, wake: &EventFd, refused: &std::sync::atomic::AtomicU64, message: Inbound) {
-    match tx.try_send(message) {
-        Ok(()) => wake.signal(),
-        Err(TrySendError::Full(_)) => {
-            refused.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        }
-        Err(TrySendError::Disconnected(_)) => {}
-    }
+    Ok(Declared { _subscriber: subscriber, _schema_queryable: schema_queryable, publishers })
 }
 
 /// The iceoryx2 side: until a signal, waits for a local sample or one from Zenoh, publishes
@@ -417,14 +460,7 @@ fn put(
 /// The peer watcher: every [`PEER_SCAN`], asks each new peer for its schema table; a match is
 /// announced to the iceoryx2 thread (which sends the peer the last samples), a mismatch stops
 /// the gateway.
-fn watch_peers(
-    session: &zenoh::Session,
-    prefix: &str,
-    schema: &str,
-    tx: &Sender<Inbound>,
-    wake: &EventFd,
-    refused: &std::sync::atomic::AtomicU64,
-) {
+fn watch_peers(session: &zenoh::Session, prefix: &str, schema: &str, inbox: &Inbox) {
     let mut known = BTreeSet::new();
     while !session.is_closed() {
         std::thread::sleep(PEER_SCAN);
@@ -438,12 +474,12 @@ fn watch_peers(
             match peer_schema(session, prefix, &peer) {
                 Some(table) => match link::compare_schemas(schema, &table, &peer) {
                     Err(mismatch) => {
-                        forward(tx, wake, refused, Inbound::Mismatch(mismatch));
+                        inbox.forward(Inbound::Mismatch(mismatch));
                         return;
                     }
                     Ok(()) => {
                         known.insert(peer.clone());
-                        forward(tx, wake, refused, Inbound::Peer(peer.clone()));
+                        inbox.forward(Inbound::Peer(peer.clone()));
                     }
                 },
                 // Not a gateway of this flight (yet): asked again at the next scan.

@@ -41,6 +41,33 @@ pub trait Crossing {
     fn reannounce(&mut self) -> Result<(), IpcError>;
 }
 
+/// What a service carries, which sets its history, its waking and its Zenoh QoS.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Traffic {
+    /// The plant's state: kept for late subscribers, waking, never dropped on the way.
+    State,
+    /// The commands: waking and never dropped, but not kept (a command answers one state).
+    Command,
+    /// A status: the latest value, kept; dropped under congestion, since a newer one follows.
+    Status,
+    /// A setting sent rarely (the reference profile, the parameters): kept, never dropped.
+    Setting,
+}
+
+impl Traffic {
+    fn keeps_history(self) -> bool {
+        self != Self::Command
+    }
+
+    fn qos(self) -> (CongestionControl, Priority) {
+        match self {
+            Self::State | Self::Command => (CongestionControl::Block, Priority::RealTime),
+            Self::Status => (CongestionControl::Drop, Priority::DataLow),
+            Self::Setting => (CongestionControl::Block, Priority::Data),
+        }
+    }
+}
+
 /// How long an imported service stays quiet before its publisher reannounces.
 pub const REANNOUNCE: Duration = Duration::from_millis(20);
 
@@ -48,8 +75,7 @@ pub const REANNOUNCE: Duration = Duration::from_millis(20);
 struct Link<T: fmt::Debug + ZeroCopySend + Copy + 'static> {
     service: &'static str,
     direction: Direction,
-    history: bool,
-    waking: bool,
+    traffic: Traffic,
     receiver: Option<Receiver<T>>,
     sender: Option<Sender<T>>,
     own: Option<UniquePublisherId>,
@@ -78,17 +104,11 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Crossing for Link<T> {
     }
 
     fn keeps_history(&self) -> bool {
-        self.history
+        self.traffic.keeps_history()
     }
 
     fn qos(&self) -> (CongestionControl, Priority) {
-        // The loop's samples (and the profile and parameters, sent rarely) are never dropped on
-        // the way; a status is the latest value, and a newer one follows.
-        match (self.waking, self.history && self.service.ends_with("status")) {
-            (true, _) => (CongestionControl::Block, Priority::RealTime),
-            (false, true) => (CongestionControl::Drop, Priority::DataLow),
-            (false, false) => (CongestionControl::Block, Priority::Data),
-        }
+        self.traffic.qos()
     }
 
     fn wake_descriptor(&self) -> Option<i32> {
@@ -149,8 +169,7 @@ fn link<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<Ipc>,
     service: &'static str,
     direction: Direction,
-    history: bool,
-    waking: bool,
+    traffic: Traffic,
     sender: fn(&Node<Ipc>) -> Result<Sender<T>, IpcError>,
     receiver: fn(&Node<Ipc>) -> Result<Receiver<T>, IpcError>,
 ) -> Result<Box<dyn Crossing>, IpcError> {
@@ -161,8 +180,7 @@ fn link<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     Ok(Box::new(Link {
         service,
         direction,
-        history,
-        waking,
+        traffic,
         receiver,
         sender,
         own,
@@ -180,8 +198,7 @@ pub fn all(node: &Node<Ipc>, config: &GatewayConfig) -> Result<Vec<Box<dyn Cross
             node,
             services::PLANT_STATE,
             direction(services::PLANT_STATE),
-            true,
-            true,
+            Traffic::State,
             services::plant_state_sender,
             |n| services::plant_state_receiver(n, true),
         )?,
@@ -189,8 +206,7 @@ pub fn all(node: &Node<Ipc>, config: &GatewayConfig) -> Result<Vec<Box<dyn Cross
             node,
             services::PLANT_STATUS,
             direction(services::PLANT_STATUS),
-            true,
-            false,
+            Traffic::Status,
             services::plant_status_sender,
             services::plant_status_receiver,
         )?,
@@ -198,8 +214,7 @@ pub fn all(node: &Node<Ipc>, config: &GatewayConfig) -> Result<Vec<Box<dyn Cross
             node,
             services::COMMAND,
             direction(services::COMMAND),
-            false,
-            true,
+            Traffic::Command,
             services::command_sender,
             |n| services::command_receiver(n, true),
         )?,
@@ -207,8 +222,7 @@ pub fn all(node: &Node<Ipc>, config: &GatewayConfig) -> Result<Vec<Box<dyn Cross
             node,
             services::CONTROLLER_STATUS,
             direction(services::CONTROLLER_STATUS),
-            true,
-            false,
+            Traffic::Status,
             services::controller_status_sender,
             services::controller_status_receiver,
         )?,
@@ -216,8 +230,7 @@ pub fn all(node: &Node<Ipc>, config: &GatewayConfig) -> Result<Vec<Box<dyn Cross
             node,
             services::REFERENCE,
             direction(services::REFERENCE),
-            true,
-            false,
+            Traffic::Setting,
             services::reference_sender,
             services::reference_receiver,
         )?,
@@ -225,8 +238,7 @@ pub fn all(node: &Node<Ipc>, config: &GatewayConfig) -> Result<Vec<Box<dyn Cross
             node,
             services::PARAMETERS,
             direction(services::PARAMETERS),
-            true,
-            false,
+            Traffic::Setting,
             services::parameters_sender,
             services::parameters_receiver,
         )?,
