@@ -590,3 +590,49 @@ fn a_controller_host_killed_and_started_again_takes_the_plant_back() {
     let b = json(&out_b.join("fly_summary.json"));
     assert_ne!(number(&b, &["plant_last_status", "flags"]) as u32 & plant_flags::FINISHED, 0, "{b}");
 }
+
+/// Credentials through `gtm fly`: the plant's host admits only peers with its `[auth]`
+/// (`--gateway-config`). A controller's host with a wrong password is refused at Zenoh's
+/// handshake, never hears from the plant and stops after `--link-wait` with an error that
+/// names the credentials; one with the right password then flies the plant.
+#[test]
+fn gtm_fly_across_hosts_with_a_wrong_password_is_refused_and_the_right_one_flies() {
+    let _one_at_a_time = exclusive();
+    let hosts = Hosts::new("gw_fly_auth");
+    let path = scenario(&hosts.dir, "scenario.toml", &doublet_scenario(1.0));
+    let credentials = |name: &str, password: &str| {
+        let secret = hosts.dir.join(format!("{name}.password"));
+        std::fs::write(&secret, format!("{password}\n")).unwrap();
+        let toml = hosts.dir.join(format!("{name}.toml"));
+        let text = format!("[auth]\nuser = \"gtm\"\npassword_file = \"{}\"\n", secret.display());
+        std::fs::write(&toml, text).unwrap();
+        toml.to_str().unwrap().to_string()
+    };
+    let (right, wrong) = (credentials("right", "correct-horse"), credentials("wrong", "battery-staple"));
+    let (out_a, out_b) = (hosts.dir.join("host_a"), hosts.dir.join("host_b"));
+    let plant_end = ["--lockstep", "--no-bridge", "--gateway-config", &right, "--link-wait", "60"];
+    let a = hosts.gtm_fly("--remote-controller", &hosts.plant_domain, &out_a, &path, &plant_end);
+    let refused = hosts.gtm_fly(
+        "--remote-plant",
+        &hosts.remote_domain,
+        &out_b,
+        &path,
+        &["--gateway-config", &wrong, "--link-wait", "3"],
+    );
+    let (status, stderr) = refused.finish(Duration::from_secs(60));
+    println!("with the wrong password: {status}: {stderr}");
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("no word from the plant's host within 3 s"), "{stderr}");
+    assert!(stderr.contains("credentials"), "{stderr}");
+    assert_domain_gone(&hosts.remote_domain);
+    let admitted =
+        hosts.gtm_fly("--remote-plant", &hosts.remote_domain, &out_b, &path, &["--gateway-config", &right]);
+    let (status, stderr) = a.finish(Duration::from_secs(120));
+    assert!(status.success(), "gtm fly --remote-controller: {status}: {stderr}");
+    let (status, stderr) = admitted.finish(Duration::from_secs(60));
+    assert!(status.success(), "gtm fly --remote-plant with the right password: {status}: {stderr}");
+    let fa = json(&out_a.join("fly_summary.json"));
+    assert_eq!(number(&fa, &["plant", "steps"]), 1000.0, "{fa}");
+    assert_eq!(number(&fa, &["plant", "missing_commands"]), 0.0, "{fa}");
+    assert_eq!(fa["gateway"]["peers"].as_array().map(Vec::len), Some(1), "only the admitted peer: {fa}");
+}

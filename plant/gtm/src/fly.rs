@@ -447,7 +447,7 @@ fn wait_for_plant_host(
             return Err(CliError::output(
                 "gtm fly",
                 format!(
-                    "no word from the plant's host within {:.0} s: is `gtm fly --remote-controller` running there, with the same --flight, and does --connect name its --listen endpoint?",
+                    "no word from the plant's host within {:.0} s: is `gtm fly --remote-controller` running there, with the same --flight? Does --connect name its --listen endpoint, and do both ends give the same credentials ([auth] and [tls] of --gateway-config; a peer without them is refused)?",
                     wait.as_secs_f64()
                 ),
             ));
